@@ -1,0 +1,24 @@
+"""toolbox: hybrid (MLD) model predictive control on CasADi."""
+
+from .errors import (
+    BackendError,
+    BackendNotInstalledError,
+    BigMError,
+    DimensionError,
+    HybridError,
+    ModelError,
+    NonlinearError,
+    NotBinaryError,
+    RobotModelError,
+    ScenarioError,
+    SolverError,
+)
+from .miqp import MIQP
+from .solution import Solution, Status
+
+__all__ = [
+    "MIQP", "Solution", "Status",
+    "HybridError", "ModelError", "DimensionError", "NonlinearError", "BigMError",
+    "BackendError", "BackendNotInstalledError", "NotBinaryError", "SolverError",
+    "RobotModelError", "ScenarioError",
+]

@@ -1,0 +1,1 @@
+"""MIQP backends (placeholder module while the registry is written)."""
