@@ -1,0 +1,21 @@
+"""Capsule geometry: closest points, signed distances and swept volumes (numpy)."""
+
+from .capsules import (
+    CapsuleDistance,
+    capsule_distance,
+    pairwise_capsule_distance,
+    point_segment_distance,
+    segment_closest_points,
+)
+from .swept import SweptCapsules, reach_bound, swept_capsules
+
+__all__ = [
+    "CapsuleDistance",
+    "capsule_distance",
+    "pairwise_capsule_distance",
+    "point_segment_distance",
+    "segment_closest_points",
+    "SweptCapsules",
+    "reach_bound",
+    "swept_capsules",
+]

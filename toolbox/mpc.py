@@ -1,0 +1,239 @@
+"""Receding-horizon hybrid MPC: build the parametric MIQP once, update and solve each step."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Mapping
+from dataclasses import replace
+
+import numpy as np
+
+from . import backends
+from .errors import DimensionError, ModelError
+from .hybrid.cost import Cost
+from .hybrid.system import HybridSystem
+from .hybrid.variables import Kind
+from .miqp import MIQP
+from .reductions import (
+    BigM,
+    Chain,
+    HybridOCP,
+    LogicToRows,
+    ParametricMIQP,
+    ProductFactorElimination,
+    lower,
+    presolve,
+    report,
+    unroll,
+)
+from .reductions.unroll import n_previous
+from .solution import Solution, Status
+
+log = logging.getLogger(__name__)
+
+
+class HybridMPC:
+    """Hybrid MPC of a :class:`HybridSystem` over a horizon, solved as an MIQP each step.
+
+    Parameters
+    ----------
+    system : HybridSystem
+        The declared system.
+    cost : Cost
+        Stage, terminal and switching terms.
+    horizon : int
+        Number of stages N.
+    formulation : {"condensed", "sparse"}
+        States eliminated (paper's eq. 8) or kept as variables (CasADi Opti).
+    backend : str
+        Default MIQP backend (see :func:`toolbox.backends.available_backends`).
+    eliminate : bool
+        Apply the product-factor elimination (exact; fewer variables and rows).
+    presolve : bool
+        Apply MIQP presolve (implied rows dropped, singleton rows to bounds).
+    time_limit : float, optional
+        Default time limit per solve, s.
+    backend_options : mapping, optional
+        Extra options passed to the backend.
+    """
+
+    def __init__(self, system: HybridSystem, cost: Cost, horizon: int, *,
+                 formulation: str = "condensed", backend: str = "daqp", eliminate: bool = True,
+                 presolve: bool = True, time_limit: float | None = None,
+                 backend_options: Mapping | None = None) -> None:
+        if not isinstance(horizon, (int, np.integer)) or horizon < 1:
+            raise ModelError(f"horizon must be a positive integer, got {horizon!r}")
+        system.check()
+        self.system, self.cost, self.horizon = system, cost, int(horizon)
+        self.formulation, self.backend = formulation, backend
+        self.use_presolve, self.time_limit = presolve, time_limit
+        self.backend_options = dict(backend_options or {})
+        links = ([ProductFactorElimination()] if eliminate else []) + [LogicToRows(), BigM()]
+        self.chain = Chain(links)
+        self.reduced = self.chain.apply(HybridOCP(system, cost, self.horizon))
+        self.stage = lower(self.reduced)
+        self.qp = unroll(self.stage, formulation)
+        self.data = ParametricMIQP(self.qp)
+        self._prev: np.ndarray | None = None
+        self._warm: np.ndarray | None = None
+
+    # ---- inspection ---------------------------------------------------------------------
+    @property
+    def big_m(self) -> list:
+        """Records of every derived big-M row (which bound gave which m and M)."""
+        return self.reduced.big_m
+
+    def big_m_report(self) -> str:
+        """Printable provenance of every m and M."""
+        return report(self.big_m)
+
+    def mld(self, params: Mapping | None = None):
+        """The Bemporad-Morari MLD matrices of the reduced system (see :mod:`toolbox.mld`)."""
+        from .mld import mld_form
+
+        return mld_form(self.stage, self._stage_params(params, 0))
+
+    # ---- parameters ---------------------------------------------------------------------
+    def _stage_params(self, params: Mapping | None, k: int) -> np.ndarray:
+        return self._param_matrix(params)[k]
+
+    def _param_matrix(self, params: Mapping | None) -> np.ndarray:
+        params = dict(params or {})
+        N = self.horizon
+        pvars = self.stage.p_vars
+        known = {v.name for v in pvars}
+        unknown = set(params) - known
+        if unknown:
+            raise ModelError(f"unknown parameter(s) {sorted(unknown)}; the system declares "
+                             f"{sorted(known) or 'none'}")
+        cols = []
+        for v in pvars:
+            if v.name not in params:
+                raise ModelError(f"parameter '{v.name}' has no value; pass params={{'{v.name}':"
+                                 f" ...}} (shape {v.shape}, or one per stage)")
+            cols.append(_per_stage(v.name, params[v.name], v.shape, N))
+        if not cols:
+            return np.zeros((N + 1, 0))
+        out = np.hstack(cols)
+        if not np.all(np.isfinite(out)):
+            raise ModelError("parameters contain NaN or inf; check the measurements feeding "
+                             "them")
+        return out
+
+    def parameter_vector(self, x0, params: Mapping | None = None,
+                         previous: np.ndarray | None = None) -> np.ndarray:
+        """The parametric MIQP's parameter vector for initial state ``x0``."""
+        x0 = np.asarray(x0, float).reshape(-1)
+        if x0.size != self.stage.nx:
+            raise DimensionError(f"x0 must have {self.stage.nx} entries "
+                                 f"({', '.join(self.stage.x_labels(0))}), got {x0.size}")
+        if not np.all(np.isfinite(x0)):
+            raise ModelError(f"x0 contains NaN or inf: {x0}")
+        P = self._param_matrix(params)
+        nprev = n_previous(self.stage)
+        prev = np.zeros(nprev) if previous is None else np.asarray(previous, float).reshape(-1)
+        on = 0.0 if previous is None else 1.0
+        return np.concatenate([x0, P.reshape(-1), prev[:nprev], [on]])
+
+    # ---- solving ------------------------------------------------------------------------
+    def miqp(self, x0, params: Mapping | None = None, previous=None) -> MIQP:
+        """The numeric MIQP for this step (presolved if enabled)."""
+        q = self.data(self.parameter_vector(x0, params, previous))
+        return presolve(q) if self.use_presolve else q
+
+    def solve(self, x0, params: Mapping | None = None, *, previous=None, warm_start=None,
+              backend: str | None = None, time_limit: float | None = None) -> Solution:
+        """Solve the MPC problem from ``x0``; returns a Solution with named trajectories.
+
+        ``variables`` holds each state as (N + 1, size) and each decision as (N, size).
+        An ``x0`` outside the declared state bounds gives status INFEASIBLE.
+        """
+        x0 = np.asarray(x0, float).reshape(-1)
+        pvec = self.parameter_vector(x0, params, previous)
+        bad = np.flatnonzero((x0 < self.stage.lbx - 1e-9) | (x0 > self.stage.ubx + 1e-9))
+        if bad.size:
+            lab = self.stage.x_labels(0)[bad[0]]
+            return Solution(Status.INFEASIBLE, backend=backend or self.backend,
+                            message=f"x0 violates the declared bounds of {lab}; the big-M "
+                                    "rows are only valid inside the bounds")
+        q = self.data(pvec)
+        if self.use_presolve:
+            q = presolve(q)
+        opts = dict(self.backend_options)
+        sol = backends.solve(q, backend or self.backend,
+                         time_limit=time_limit if time_limit is not None else self.time_limit,
+                         warm_start=warm_start, **opts)
+        if not sol.ok:
+            return sol
+        return replace(sol, variables=self.trajectories(sol.x, pvec))
+
+    def trajectories(self, w: np.ndarray, pvec: np.ndarray) -> dict[str, np.ndarray]:
+        """Named state and decision trajectories from an MIQP solution vector."""
+        w = np.asarray(w, float)
+        V = w[self.qp.v_index]
+        out: dict[str, np.ndarray] = {}
+        for name, sl in self.stage.v_slices().items():
+            out[name] = V[:, sl]
+        X = np.array(self.qp.states(w, pvec)).T
+        for name, sl in self.stage.x_slices().items():
+            out[name] = X[:, sl]
+        return self.chain.invert(out)
+
+    def first_input(self, sol: Solution) -> np.ndarray:
+        """The applied inputs (continuous inputs, then binary inputs) at stage 0."""
+        parts = [np.asarray(sol.variables[v.name])[0].reshape(-1)
+                 for v in self.system.applied_inputs]
+        return np.concatenate(parts) if parts else np.zeros(0)
+
+    def step(self, x0, params: Mapping | None = None, **kw) -> tuple[np.ndarray, Solution]:
+        """One receding-horizon step: solve, remember the applied binaries, return u0.
+
+        Returns ``(u0, solution)``; ``u0`` is NaN when the solve found no solution (the
+        caller decides on a safe fallback).
+        """
+        sol = self.solve(x0, params, previous=self._prev, warm_start=self._warm, **kw)
+        if not sol.ok:
+            log.warning("MPC step: %s (%s)", sol.status.value, sol.message)
+            n = sum(v.size for v in self.system.applied_inputs)
+            return np.full(n, np.nan), sol
+        self._remember(sol)
+        return self.first_input(sol), sol
+
+    def _remember(self, sol: Solution) -> None:
+        V0 = sol.x[self.qp.v_index[0]]
+        self._prev = np.array([V0[i] for i, _, use in self.stage.switching if use])
+        modes = sol.x[self.qp.binary].reshape(self.horizon, -1)
+        self._warm = np.rint(np.vstack([modes[1:], modes[-1:]])).reshape(-1)
+
+    def reset(self) -> None:
+        """Forget the previous step (switching reference and warm start)."""
+        self._prev, self._warm = None, None
+
+    @property
+    def input_names(self) -> list[str]:
+        """Labels of the applied input vector."""
+        return [v.label(i) for v in self.system.applied_inputs for i in range(v.size)]
+
+    @property
+    def state_names(self) -> list[str]:
+        """Labels of the state vector."""
+        return [v.label(i) for v in self.system.of_kind(Kind.STATE) for i in range(v.size)]
+
+
+def _per_stage(name: str, value, shape: tuple[int, int], N: int) -> np.ndarray:
+    """Values of a parameter at stages 0..N as an (N + 1, size) array (column-major)."""
+    size = shape[0] * shape[1]
+    a = np.asarray(value, float)
+    if a.size == size and a.ndim <= 2 and (a.ndim < 2 or a.shape == shape or 1 in shape):
+        flat = a.reshape(shape, order="C").reshape(-1, order="F") if a.ndim == 2 else a.reshape(-1)
+        return np.tile(flat, (N + 1, 1))
+    for stages in (N + 1, N):
+        if a.shape[:1] == (stages,) and a[0].size == size:
+            rows = np.array([np.asarray(a[k]).reshape(shape).reshape(-1, order="F")
+                             if np.asarray(a[k]).ndim == 2 else np.asarray(a[k]).reshape(-1)
+                             for k in range(stages)])
+            if stages == N:
+                rows = np.vstack([rows, rows[-1:]])
+            return rows
+    raise DimensionError(f"parameter '{name}' must have shape {shape} (same at every stage) "
+                         f"or ({N} or {N + 1}, ...) per stage; got {a.shape}")

@@ -1,0 +1,102 @@
+"""Problem files: a Python file that declares a hybrid MPC problem and its own options.
+
+A problem file defines
+
+* ``OPTIONS``: a dict ``name -> Option(default, parse, help)`` that the command line
+  exposes as ``--name`` (``hmpc solve FILE --help`` lists them), and
+* ``build(**options) -> Problem``.
+
+Problems of the bank can also be given by name (``bemporad_morari``).
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import ModuleType
+
+import numpy as np
+
+from .errors import ModelError
+from .hybrid.cost import Cost
+from .hybrid.system import HybridSystem
+
+
+def floats(text: str | list | np.ndarray) -> np.ndarray:
+    """Parse ``"1,0"`` (or a list) into a float array."""
+    if isinstance(text, str):
+        try:
+            return np.array([float(t) for t in text.replace(" ", "").split(",") if t])
+        except ValueError as err:
+            raise ModelError(f"expected comma-separated numbers, got {text!r}") from err
+    return np.asarray(text, float).reshape(-1)
+
+
+@dataclass(frozen=True)
+class Option:
+    """An option of a problem file: default value, parser from text, help line."""
+
+    default: object
+    parse: Callable = str
+    help: str = ""
+
+
+@dataclass
+class Problem:
+    """What a problem file builds.
+
+    Attributes
+    ----------
+    system, cost, horizon : the hybrid MPC problem.
+    x0 : initial state.
+    params : parameter values (a mapping), or a function ``k -> mapping`` for closed loops.
+    steps : default number of closed-loop steps.
+    plant : optional plant step ``(x, u, k) -> x_next``; the system itself by default.
+    name : short name for outputs.
+    """
+
+    system: HybridSystem
+    cost: Cost
+    horizon: int
+    x0: np.ndarray
+    params: Mapping | Callable[[int], Mapping] = field(default_factory=dict)
+    steps: int = 30
+    plant: Callable | None = None
+    name: str = "problem"
+
+    def params_at(self, k: int) -> Mapping:
+        """Parameter values at closed-loop step k."""
+        return self.params(k) if callable(self.params) else self.params
+
+
+BANK = {"bemporad_morari": "problems.bemporad_morari"}
+
+
+def load_problem_module(spec: str) -> ModuleType:
+    """Import a problem file by path or a bank problem by name."""
+    path = Path(spec)
+    if spec in BANK:
+        return importlib.import_module(BANK[spec])
+    if path.suffix == ".py":
+        if not path.is_file():
+            raise ModelError(f"problem file {spec} does not exist")
+        mspec = importlib.util.spec_from_file_location(path.stem, path)
+        module = importlib.util.module_from_spec(mspec)
+        mspec.loader.exec_module(module)
+    else:
+        raise ModelError(f"unknown problem {spec!r}: give a .py problem file or one of "
+                         f"{sorted(BANK)}")
+    if not hasattr(module, "build"):
+        raise ModelError(f"problem file {spec} must define build(**options) -> Problem")
+    return module
+
+
+def options_of(module: ModuleType) -> dict[str, Option]:
+    """The ``OPTIONS`` of a problem module (empty if it declares none)."""
+    opts = getattr(module, "OPTIONS", {})
+    if not isinstance(opts, dict) or not all(isinstance(o, Option) for o in opts.values()):
+        raise ModelError("OPTIONS must be a dict of toolbox.problem_file.Option")
+    return opts

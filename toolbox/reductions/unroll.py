@@ -1,0 +1,214 @@
+"""Horizon unrolling: condensed (states eliminated) and sparse (states kept, CasADi Opti).
+
+Both produce a :class:`ParametricQP` over the same parameter vector
+``[x0; p_0; ...; p_N; previous binaries; previous-on flag]`` and give the same optimum.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ..errors import ModelError
+from .stage import StageModel
+
+
+@dataclass
+class ParametricQP:
+    """A symbolic MIQP in decisions ``w`` and parameters ``p`` (SX or MX).
+
+    Attributes
+    ----------
+    w, p : casadi.SX or casadi.MX
+    J, g, lbg, ubg : cost and rows ``lbg(p) <= g(w, p) <= ubg(p)``
+    lbw, ubw : numeric simple bounds of w
+    binary, binary_stage, binary_names : the binaries of w with their stage and name
+    labels : a name for each entry of w
+    v_index : (N, nv) positions of each stage's decisions in w
+    states : Function ``(w, p) -> X`` with X of shape (nx, N + 1)
+    formulation : ``"condensed"`` or ``"sparse"``
+    """
+
+    w: object
+    p: object
+    J: object
+    g: object
+    lbg: object
+    ubg: object
+    lbw: np.ndarray
+    ubw: np.ndarray
+    binary: np.ndarray
+    binary_stage: np.ndarray
+    binary_names: tuple[str, ...]
+    labels: tuple[str, ...]
+    v_index: np.ndarray
+    states: ca.Function
+    formulation: str
+    row_names: tuple[str, ...]
+
+
+def parameter_size(sm: StageModel) -> int:
+    """Length of the parameter vector of the unrolled problem."""
+    return sm.nx + (sm.horizon + 1) * sm.np_ + n_previous(sm) + 1
+
+
+def n_previous(sm: StageModel) -> int:
+    """Number of switching terms that compare with the previously applied binary."""
+    return sum(1 for _, _, prev in sm.switching if prev)
+
+
+def _switching_cost(sm: StageModel, Vs, prev, active):
+    J = 0
+    j = 0
+    for i, w, use_prev in sm.switching:
+        for k in range(sm.horizon - 1):
+            J += w * (Vs[k][i] - Vs[k + 1][i]) ** 2
+        if use_prev:
+            J += active * w * (Vs[0][i] - prev[j]) ** 2
+            j += 1
+    return J
+
+
+def _binary_info(sm: StageModel, v_index: np.ndarray):
+    bmask = sm.v_binary
+    names_v = [f"{v.label(i)}" for v in sm.v_vars for i in range(v.size)]
+    binary, stage, names = [], [], []
+    for k in range(sm.horizon):
+        for i in np.flatnonzero(bmask):
+            binary.append(int(v_index[k, i]))
+            stage.append(k)
+            names.append(names_v[i])
+    return np.array(binary, int), np.array(stage, int), tuple(names[: int(bmask.sum())])
+
+
+def _state_bound_rows(sm: StageModel):
+    finite = np.flatnonzero(np.isfinite(sm.lbx) | np.isfinite(sm.ubx))
+    return finite
+
+
+def unroll_condensed(sm: StageModel) -> ParametricQP:
+    """States eliminated by forward substitution (the paper's eq. 8), SX throughout."""
+    N, nx, nv, npar = sm.horizon, sm.nx, sm.nv, sm.np_
+    x0 = ca.SX.sym("x0", nx)
+    Ps = [ca.SX.sym(f"p{k}", npar) for k in range(N + 1)]
+    prev = ca.SX.sym("prev", n_previous(sm))
+    active = ca.SX.sym("prev_on")
+    Vs = [ca.SX.sym(f"v{k}", nv) for k in range(N)]
+    x, X = x0, [x0]
+    g, lbg, ubg, rows = [], [], [], []
+    J = 0
+    finite = _state_bound_rows(sm)
+    for k in range(N):
+        xn, gk, lk, uk, lcost = sm.F(x, Vs[k], Ps[k])
+        g.append(gk), lbg.append(lk), ubg.append(uk)
+        rows += [f"{r}@{k}" for r in sm.row_names]
+        J += lcost
+        if finite.size:
+            g.append(xn[finite]), lbg.append(ca.DM(sm.lbx[finite])), ubg.append(
+                ca.DM(sm.ubx[finite]))
+            rows += [f"bound {sm.x_labels(k + 1)[i]}" for i in finite]
+        x = xn
+        X.append(x)
+    gN, lN_, uN, lcostN = sm.T(x, Ps[N])
+    g.append(gN), lbg.append(lN_), ubg.append(uN)
+    rows += [f"terminal[{i}]" for i in range(gN.numel())]
+    J += lcostN + _switching_cost(sm, Vs, prev, active)
+    w = ca.vertcat(*Vs)
+    p = ca.vertcat(x0, *Ps, prev, active)
+    v_index = np.arange(N * nv).reshape(N, nv)
+    labels = tuple(lab for k in range(N) for lab in sm.v_labels(k))
+    states = ca.Function("states", [w, p], [ca.horzcat(*X)])
+    b, bs, bn = _binary_info(sm, v_index)
+    return ParametricQP(w, p, J, ca.vertcat(*g), ca.vertcat(*lbg), ca.vertcat(*ubg),
+                        np.tile(sm.lbv, N), np.tile(sm.ubv, N), b, bs, bn, labels, v_index,
+                        states, "condensed", tuple(rows))
+
+
+def _sides(sm: StageModel, terminal: bool = False) -> list[tuple[list[int], bool, bool]]:
+    """Rows grouped by which of their bounds are finite (Opti needs finite sides)."""
+    X, V, P = (ca.SX.sym(n, m) for n, m in (("x", sm.nx), ("v", sm.nv), ("p", sm.np_)))
+    if terminal:
+        g, lbg, ubg, _ = sm.T(X, P)
+    else:
+        _, g, lbg, ubg, _ = sm.F(X, V, P)
+
+    def infinite(e, sign):
+        return e.is_constant() and float(ca.evalf(e)) == sign * np.inf
+
+    groups: dict[tuple[bool, bool], list[int]] = {}
+    for i in range(g.numel()):
+        key = (not infinite(lbg[i], -1), not infinite(ubg[i], 1))
+        if key != (False, False):
+            groups.setdefault(key, []).append(i)
+    return [(idx, lo, hi) for (lo, hi), idx in groups.items()]
+
+
+def _subject_to(opti: ca.Opti, sides, g, lb, ub, names: list[str]) -> list[str]:
+    rows = []
+    for idx, lo, hi in sides:
+        if lo and hi:
+            opti.subject_to(opti.bounded(lb[idx], g[idx], ub[idx]))
+        elif hi:
+            opti.subject_to(g[idx] <= ub[idx])
+        else:
+            opti.subject_to(lb[idx] <= g[idx])
+        rows += [names[i] for i in idx]
+    return rows
+
+
+def unroll_sparse(sm: StageModel) -> ParametricQP:
+    """States kept as decision variables, dynamics as equality rows, built with Opti."""
+    N, nx, nv, npar = sm.horizon, sm.nx, sm.nv, sm.np_
+    opti = ca.Opti()
+    # one parameter and one variable vector, sliced: Opti drops unused blocks otherwise
+    nprev = n_previous(sm)
+    pall = opti.parameter(nx + (N + 1) * npar + nprev + 1)
+    x0 = pall[:nx]
+    Ps = [pall[nx + k * npar: nx + (k + 1) * npar] for k in range(N + 1)]
+    prev = pall[nx + (N + 1) * npar: nx + (N + 1) * npar + nprev]
+    active = pall[-1]
+    wall = opti.variable(N * (nv + nx))
+    Vs, Xs = [], [x0]
+    sides = _sides(sm)
+    labels, lbw, ubw = [], [], []
+    v_index = np.zeros((N, nv), int)
+    J = 0
+    rows = []
+    pos = 0
+    for k in range(N):
+        Vs.append(wall[pos: pos + nv])
+        v_index[k] = np.arange(pos, pos + nv)
+        pos += nv
+        Xs.append(wall[pos: pos + nx])
+        pos += nx
+        labels += sm.v_labels(k) + sm.x_labels(k + 1)
+        lbw += [sm.lbv, sm.lbx]
+        ubw += [sm.ubv, sm.ubx]
+        xn, gk, lk, uk, lcost = sm.F(Xs[k], Vs[k], Ps[k])
+        opti.subject_to(Xs[k + 1] == xn)
+        rows += [f"dynamics {lab}" for lab in sm.x_labels(k + 1)]
+        rows += _subject_to(opti, sides, gk, lk, uk, [f"{r}@{k}" for r in sm.row_names])
+        J += lcost
+    gN, lN_, uN, lcostN = sm.T(Xs[N], Ps[N])
+    rows += _subject_to(opti, _sides(sm, terminal=True), gN, lN_, uN,
+                        [f"terminal[{i}]" for i in range(gN.numel())])
+    J += lcostN + _switching_cost(sm, Vs, prev, active)
+    opti.minimize(J)
+    if opti.x.numel() != pos:
+        raise ModelError("internal: Opti variable layout differs from the expected one")
+    states = ca.Function("states", [opti.x, opti.p], [ca.horzcat(*Xs)])
+    b, bs, bn = _binary_info(sm, v_index)
+    return ParametricQP(opti.x, opti.p, opti.f, opti.g, opti.lbg, opti.ubg,
+                        np.concatenate(lbw), np.concatenate(ubw), b, bs, bn, tuple(labels),
+                        v_index, states, "sparse", tuple(rows))
+
+
+def unroll(sm: StageModel, formulation: str = "condensed") -> ParametricQP:
+    """Unroll the stage model over its horizon."""
+    if formulation == "condensed":
+        return unroll_condensed(sm)
+    if formulation == "sparse":
+        return unroll_sparse(sm)
+    raise ModelError(f"unknown formulation {formulation!r}; use 'condensed' or 'sparse'")
