@@ -88,7 +88,9 @@ def point_jacobian(
     p_world = np.asarray(p_world, dtype=float).reshape(3)
     pin.computeJointJacobians(model, data, np.asarray(q, dtype=float))
     pin.updateFramePlacement(model, data, int(frame_id))
-    J = pin.getFrameJacobian(model, data, int(frame_id), pin.LOCAL_WORLD_ALIGNED)
+    # reshape: for a model with one degree of freedom Pinocchio returns a flat (6,) array
+    J = np.reshape(pin.getFrameJacobian(model, data, int(frame_id), pin.LOCAL_WORLD_ALIGNED),
+                   (6, model.nv))
     r = p_world - data.oMf[int(frame_id)].translation
     Jp = J[:3] - skew(r) @ J[3:]
     return Jp if columns is None else Jp[:, np.asarray(columns, dtype=int)]

@@ -118,12 +118,13 @@ class SymbolicKinematics:
             jmodel.calc(jdata, sel.q_reference)
             if jid in theta_of:
                 S = np.asarray(jdata.S).reshape(6)
-                Rj, pj = _joint_motion(S[3:], S[:3], theta_of[jid])
-                if abs(np.linalg.norm(S[3:]) - 1.0) > 1e-9 and np.linalg.norm(S[3:]) > _ZERO:
+                w_norm = np.linalg.norm(S[3:])
+                if w_norm > _ZERO and abs(w_norm - 1.0) > 1e-9:
                     raise RobotModelError(
-                        f"joint {model.names[jid]!r}: rotation axis of norm "
-                        f"{np.linalg.norm(S[3:])}, expected a unit axis"
+                        f"joint {model.names[jid]!r}: rotation axis of norm {w_norm}, "
+                        "expected a unit axis"
                     )
+                Rj, pj = _joint_motion(S[3:], S[:3], theta_of[jid])
             else:
                 Rj, pj = _se3_constant(jdata.M)
             Rl, pl = _se3_constant(model.jointPlacements[jid])
