@@ -199,7 +199,7 @@ class LinearRow:
 
     def expr(self) -> ca.SX:
         """The row's left-hand side as an SX expression."""
-        return sum((c * s for s, c in zip(self.syms, self.coefs)), ca.SX(0))
+        return sum((c * s for s, c in zip(self.syms, self.coefs, strict=False)), ca.SX(0))
 
 
 def _card_row(f: _NAry, origin: str) -> LinearRow | None:

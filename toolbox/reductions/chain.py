@@ -86,6 +86,6 @@ class Chain:
 
     def invert(self, variables: dict) -> dict:
         """Invert the applied links in reverse order."""
-        for link, data in zip(reversed(self.applied), reversed(self.inverse)):
+        for link, data in zip(reversed(self.applied), reversed(self.inverse), strict=False):
             variables = link.invert(variables, data)
         return variables

@@ -127,7 +127,7 @@ class ProductFactorElimination(Reduction):
         for rec in inverse_data or []:
             z = np.asarray(out[rec.z])
             f = np.zeros(z.shape[:-1] + (rec.size,))
-            for i, (c, j) in enumerate(zip(rec.coef, rec.col)):
+            for i, (c, j) in enumerate(zip(rec.coef, rec.col, strict=False)):
                 f[..., j] = z[..., i] / c
             out[rec.factor] = f
         return out

@@ -42,7 +42,8 @@ class ParametricMIQP:
         H, f, c, A, g0, lbg, ubg = (np.array(o) for o in self.function(pvec))
         g0 = g0.reshape(-1)
         qp = self.qp
-        return MIQP(H=0.5 * (H + H.T), f=f.reshape(-1), c=float(c.reshape(-1)[0]), A=A.reshape(-1, self.n),
+        return MIQP(H=0.5 * (H + H.T), f=f.reshape(-1), c=float(c.reshape(-1)[0]),
+                    A=A.reshape(-1, self.n),
                     lbA=lbg.reshape(-1) - g0, ubA=ubg.reshape(-1) - g0, lbx=qp.lbw, ubx=qp.ubw,
                     binary=qp.binary, binary_stage=qp.binary_stage,
                     binary_names=qp.binary_names, labels=qp.labels,

@@ -127,7 +127,8 @@ def lower(ocp: HybridOCP) -> StageModel:
             raise ModelError(f"switching penalty on '{s.binary}', which is not a binary "
                              "decision of the system")
         switching.append((idx[0], s.weight, s.include_previous))
-    cat = (lambda vals: np.concatenate(vals) if vals else np.zeros(0))
+    def cat(vals):
+        return (np.concatenate(vals) if vals else np.zeros(0))
     return StageModel(xs, vs, ps, F, T, cat([v.lb for v in xs]), cat([v.ub for v in xs]),
                       cat([v.lb for v in vs]), cat([v.ub for v in vs]), v_binary, switching,
                       names, ocp.horizon)

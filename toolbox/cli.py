@@ -1,0 +1,166 @@
+"""The ``hmpc`` command line.
+
+    hmpc solve FILE|NAME [problem options] [--backend B] [--formulation F] [--json]
+    hmpc simulate FILE|NAME [problem options] [--steps K] [--out DIR]
+    hmpc inspect FILE|NAME [problem options]      big-M provenance and MLD matrices
+    hmpc backends                                 installed MIQP backends
+
+A problem file declares its own options (``OPTIONS``); ``hmpc solve FILE --help`` lists
+them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+
+import numpy as np
+
+from .errors import HybridError
+from .problem_file import load_problem_module, options_of
+
+PROBLEM_COMMANDS = ("solve", "simulate", "inspect")
+
+
+def _common(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--backend", default="daqp",
+                        help="MIQP backend: daqp, enumeration, bonmin, gurobi (default daqp)")
+    parser.add_argument("--formulation", default="condensed", choices=("condensed", "sparse"),
+                        help="horizon unrolling (default condensed)")
+    parser.add_argument("--time-limit", type=float, default=None,
+                        help="time limit per MIQP solve, s")
+    parser.add_argument("--no-presolve", action="store_true", help="skip MIQP presolve")
+    parser.add_argument("--no-eliminate", action="store_true",
+                        help="keep factors that enter only through a product")
+
+
+def _problem_parser(command: str, spec: str, module) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog=f"hmpc {command} {spec}",
+                                     description=(module.__doc__ or "").strip().split("\n")[0])
+    for name, opt in options_of(module).items():
+        parser.add_argument(f"--{name.replace('_', '-')}", dest=name, default=opt.default,
+                            type=opt.parse, help=f"{opt.help} (default {opt.default})")
+    _common(parser)
+    if command == "solve":
+        parser.add_argument("--json", action="store_true", help="print the solution as JSON")
+    if command == "simulate":
+        parser.add_argument("--out", default=None, help="folder for metrics, trajectory, figure")
+        parser.add_argument("--quiet", action="store_true", help="no progress line")
+    return parser
+
+
+def _build(module, args, opts):
+    from .mpc import HybridMPC
+
+    values = {name: getattr(args, name) for name in opts}
+    problem = module.build(**values)
+    mpc = HybridMPC(problem.system, problem.cost, problem.horizon,
+                    formulation=args.formulation, backend=args.backend,
+                    presolve=not args.no_presolve, eliminate=not args.no_eliminate,
+                    time_limit=args.time_limit)
+    return problem, mpc
+
+
+def cmd_solve(module, args, opts) -> int:
+    """Solve one MPC problem and print the solution."""
+    problem, mpc = _build(module, args, opts)
+    sol = mpc.solve(problem.x0, problem.params_at(0))
+    out = {
+        "status": sol.status.value,
+        "cost": float(sol.cost) if np.isfinite(sol.cost) else None,
+        "u0": mpc.first_input(sol).tolist() if sol.ok else None,
+        "modes": np.asarray(sol.modes).tolist(),
+        "mode_names": list(mpc.qp.binary_names),
+        "solve_time_s": sol.solve_time_s,
+        "nodes": sol.nodes,
+        "backend": sol.backend,
+        "formulation": args.formulation,
+        "horizon": problem.horizon,
+        "x0": np.asarray(problem.x0).tolist(),
+        "message": sol.message,
+    }
+    if args.json:
+        print(json.dumps(out))
+    else:
+        for k, v in out.items():
+            print(f"{k:>13}: {v}")
+    return 0 if sol.ok or sol.status.value == "infeasible" else 1
+
+
+def cmd_simulate(module, args, opts) -> int:
+    """Run a closed loop and write its results."""
+    from .simulate import simulate
+
+    problem, mpc = _build(module, args, opts)
+    logdata = simulate(mpc, problem.x0, problem.steps, plant=problem.plant,
+                       params=problem.params_at, progress=not args.quiet)
+    if args.out:
+        metrics = logdata.save(args.out)
+        print(f"wrote {args.out}/metrics.json, trajectory.npz, closed_loop.png")
+    else:
+        metrics = logdata.metrics()
+    print(json.dumps(metrics, indent=2))
+    return 0
+
+
+def cmd_inspect(module, args, opts) -> int:
+    """Print where every big-M came from and the MLD matrices."""
+    problem, mpc = _build(module, args, opts)
+    print("big-M provenance:")
+    print(mpc.big_m_report())
+    print()
+    print(mpc.mld(problem.params_at(0)))
+    q = mpc.miqp(problem.x0, problem.params_at(0))
+    print(f"\nMIQP at x0: {q.n} variables ({q.binary.size} binary), {q.m} rows")
+    return 0
+
+
+def cmd_backends() -> int:
+    """List the MIQP backends and whether they are installed."""
+    from .backends import BACKENDS, available_backends
+
+    avail = set(available_backends())
+    for name, entry in BACKENDS.items():
+        mark = "installed" if name in avail else "missing"
+        print(f"{name:12s} {mark:10s} {getattr(entry, 'description', '')}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``hmpc``."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    top = argparse.ArgumentParser(prog="hmpc", description=__doc__.split("\n")[0],
+                                  add_help=False)
+    top.add_argument("command", nargs="?", help="solve, simulate, inspect, backends")
+    top.add_argument("-h", "--help", action="store_true")
+    known, rest = top.parse_known_args(argv[:1])
+    if known.command in (None,) or (known.help and not known.command):
+        print(__doc__)
+        return 0
+    try:
+        if known.command == "backends":
+            return cmd_backends()
+        if known.command in PROBLEM_COMMANDS:
+            if len(argv) < 2 or argv[1].startswith("-"):
+                print(f"usage: hmpc {known.command} FILE|NAME [options]; e.g. hmpc "
+                      f"{known.command} problems/bemporad_morari.py --help", file=sys.stderr)
+                return 2
+            spec = argv[1]
+            module = load_problem_module(spec)
+            opts = options_of(module)
+            args = _problem_parser(known.command, spec, module).parse_args(argv[2:])
+            return {"solve": cmd_solve, "simulate": cmd_simulate,
+                    "inspect": cmd_inspect}[known.command](module, args, opts)
+        from . import extensions
+
+        return extensions.dispatch(known.command, argv[1:])
+    except HybridError as err:
+        print(f"hmpc: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

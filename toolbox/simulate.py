@@ -1,0 +1,162 @@
+"""Closed-loop simulation of a hybrid MPC against a plant."""
+
+from __future__ import annotations
+
+import json
+import logging
+import sys
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .hybrid.evaluate import SystemStep
+from .hybrid.system import HybridSystem
+from .mpc import HybridMPC
+
+log = logging.getLogger(__name__)
+
+Plant = Callable[[np.ndarray, np.ndarray, int], np.ndarray]
+
+
+@dataclass
+class SimulationLog:
+    """Everything recorded along a closed loop (one row per step).
+
+    Attributes
+    ----------
+    x : (steps + 1, nx) states; u : (steps, nu) applied inputs; modes : (steps, nb) binaries
+    applied at stage 0; cost : (steps,) optimal MPC costs; solve_time_s : (steps,) backend
+    time, s; status : list of status names; nodes : (steps,) nodes or QPs explored.
+    """
+
+    x: np.ndarray
+    u: np.ndarray
+    modes: np.ndarray
+    cost: np.ndarray
+    solve_time_s: np.ndarray
+    status: list[str]
+    nodes: np.ndarray
+    state_names: list[str] = field(default_factory=list)
+    input_names: list[str] = field(default_factory=list)
+
+    def metrics(self) -> dict:
+        """Summary figures (JSON-ready)."""
+        st = self.solve_time_s * 1e3
+        ok = [s == "optimal" for s in self.status]
+        return {
+            "steps": int(self.u.shape[0]),
+            "optimal_steps": int(sum(ok)),
+            "closed_loop_cost": float(np.nansum(self.cost)),
+            "final_state": self.x[-1].tolist(),
+            "solve_time_ms": {"median": _q(st, 50), "p90": _q(st, 90), "max": _q(st, 100)},
+            "nodes_median": _q(self.nodes, 50),
+        }
+
+    def save(self, out: Path) -> dict:
+        """Write metrics.json, trajectory.npz and a figure into folder ``out``."""
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        metrics = self.metrics()
+        (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+        np.savez(out / "trajectory.npz", x=self.x, u=self.u, modes=self.modes, cost=self.cost,
+                 solve_time_s=self.solve_time_s, status=np.array(self.status))
+        plot_closed_loop(self, out / "closed_loop.png")
+        return metrics
+
+
+def _q(a: np.ndarray, q: float) -> float:
+    a = np.asarray(a, float)
+    return float(np.percentile(a, q)) if a.size else float("nan")
+
+
+def simulate(mpc: HybridMPC, x0, steps: int, *, plant: HybridSystem | Plant | None = None,
+             params: Mapping | Callable[[int], Mapping] | None = None,
+             progress: bool = False) -> SimulationLog:
+    """Run ``steps`` receding-horizon steps from ``x0``.
+
+    Parameters
+    ----------
+    mpc : HybridMPC
+        The controller.
+    x0 : array
+        Initial state.
+    steps : int
+        Number of control steps.
+    plant : HybridSystem or callable ``(x, u, k) -> x_next``, optional
+        The plant; by default the controller's own system, stepped exactly.
+    params : mapping or callable ``k -> mapping``
+        Parameter values at each step.
+    progress : bool
+        Print a progress line on stderr.
+    """
+    plant_sys = plant if isinstance(plant, HybridSystem) else mpc.system
+    stepper = SystemStep(plant_sys) if not callable(plant) or isinstance(plant, HybridSystem) \
+        else None
+    get_params = params if callable(params) else (lambda k: params or {})
+    x = np.asarray(x0, float).reshape(-1)
+    xs, us, modes, costs, times, status, nodes = [x], [], [], [], [], [], []
+    mpc.reset()
+    for k in range(steps):
+        p = get_params(k)
+        u, sol = mpc.step(x, p)
+        if not sol.ok:
+            log.warning("step %d: %s, applying zero input", k, sol.status.value)
+            u = np.zeros_like(u)
+        x = stepper(x, u, _stage0(p)) if stepper else np.asarray(plant(x, u, k), float)
+        xs.append(x)
+        us.append(u)
+        modes.append(sol.modes[0] if sol.ok and sol.modes.size else np.zeros(0))
+        costs.append(sol.cost)
+        times.append(sol.solve_time_s)
+        status.append(sol.status.value)
+        nodes.append(sol.nodes)
+        if progress:
+            print(f"\rstep {k + 1}/{steps}  status {sol.status.value:<10} "
+                  f"cost {sol.cost:10.4g}", end="", file=sys.stderr, flush=True)
+    if progress:
+        print(file=sys.stderr)
+    width = max((m.size for m in modes), default=0)
+    M = np.array([np.pad(m, (0, width - m.size)) for m in modes]) if modes else np.zeros((0, 0))
+    return SimulationLog(np.array(xs), np.array(us), M, np.array(costs), np.array(times),
+                         status, np.array(nodes), mpc.state_names, mpc.input_names)
+
+
+def _stage0(p: Mapping) -> dict:
+    """Parameters at stage 0 (per-stage sequences give their first entry)."""
+    return {k: (np.asarray(v)[0] if np.ndim(v) >= 2 and np.shape(v)[0] > 1 else v)
+            for k, v in (p or {}).items()}
+
+
+def plot_closed_loop(logdata: SimulationLog, path: Path) -> None:
+    """States, inputs and modes over steps, as one PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
+    k = np.arange(logdata.x.shape[0])
+    for i in range(logdata.x.shape[1]):
+        axes[0].plot(k, logdata.x[:, i], label=_name(logdata.state_names, i, "x"))
+    axes[0].set_ylabel("state")
+    axes[0].legend(loc="best")
+    for i in range(logdata.u.shape[1]):
+        axes[1].step(k[:-1], logdata.u[:, i], where="post",
+                     label=_name(logdata.input_names, i, "u"))
+    axes[1].set_ylabel("input")
+    axes[1].legend(loc="best")
+    if logdata.modes.size:
+        axes[2].imshow(logdata.modes.T, aspect="auto", interpolation="nearest", cmap="Greys",
+                       extent=(-0.5, logdata.modes.shape[0] - 0.5, logdata.modes.shape[1] - 0.5,
+                               -0.5))
+    axes[2].set_ylabel("binaries at stage 0")
+    axes[2].set_xlabel("step k")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _name(names: list[str], i: int, prefix: str) -> str:
+    return names[i] if i < len(names) else f"{prefix}[{i}]"
