@@ -70,14 +70,13 @@ class CapsuleDistance(NamedTuple):
 
 
 def _dot(x: FloatArray, y: FloatArray) -> FloatArray:
-    return np.einsum("...i,...i->...", x, y)
+    return (x * y).sum(axis=-1)
 
 
 def _safe_ratio(num: FloatArray, den: FloatArray) -> FloatArray:
     """``num / den`` clamped to [0, 1], and 0 where ``den`` is 0 (zero-length segment)."""
-    out = np.zeros(np.broadcast(num, den).shape)
-    np.divide(num, den, out=out, where=den > 0.0)
-    return np.clip(out, 0.0, 1.0)
+    pos = den > 0.0
+    return np.where(pos, np.clip(num / np.where(pos, den, 1.0), 0.0, 1.0), 0.0)
 
 
 def _as_points(*arrays: ArrayLike) -> list[FloatArray]:
@@ -111,15 +110,18 @@ def segment_closest_points(
     minimiser is not unique (overlapping parallel segments) one of the minimising pairs is
     returned, chosen deterministically by candidate order.
     """
-    a0, a1, b0, b1 = np.broadcast_arrays(*_as_points(a0, a1, b0, b1))
+    a0, a1, b0, b1 = _as_points(a0, a1, b0, b1)
+    shape = np.broadcast_shapes(a0.shape, a1.shape, b0.shape, b1.shape)[:-1]
     d1 = a1 - a0
     d2 = b1 - b0
     r = a0 - b0
-    a = _dot(d1, d1)
-    e = _dot(d2, d2)
-    b = _dot(d1, d2)
-    c = _dot(d1, r)
-    f = _dot(d2, r)
+    # Every scalar below gets the full broadcast shape, so the candidates stack cleanly.
+    zero = np.zeros(shape)
+    a = _dot(d1, d1) + zero
+    e = _dot(d2, d2) + zero
+    b = _dot(d1, d2) + zero
+    c = _dot(d1, r) + zero
+    f = _dot(d2, r) + zero
 
     # The four edges of the unit square, each a clamped 1-D projection.
     s_cand = [np.zeros_like(a), np.ones_like(a), _safe_ratio(-c, a), _safe_ratio(b - c, a)]
@@ -130,17 +132,15 @@ def segment_closest_points(
     # it is outside the square, clamping gives a feasible pair that the edges beat or equal.
     den = a * e - b * b
     ok = den > 1e-14 * a * e
-    s_int = np.zeros_like(a)
-    t_int = np.zeros_like(a)
-    np.divide(b * f - c * e, den, out=s_int, where=ok)
-    np.divide(a * f - b * c, den, out=t_int, where=ok)
-    s_cand.insert(0, np.clip(s_int, 0.0, 1.0))
-    t_cand.insert(0, np.clip(t_int, 0.0, 1.0))
+    safe_den = np.where(ok, den, 1.0)
+    s_cand.insert(0, np.clip((b * f - c * e) / safe_den, 0.0, 1.0))
+    t_cand.insert(0, np.clip((a * f - b * c) / safe_den, 0.0, 1.0))
 
     s_all = np.stack(s_cand, axis=-1)
     t_all = np.stack(t_cand, axis=-1)
-    diff = r[..., None, :] + s_all[..., None] * d1[..., None, :] - t_all[..., None] * d2[..., None, :]
-    sq = np.einsum("...ki,...ki->...k", diff, diff)
+    diff = (r[..., None, :] + s_all[..., None] * d1[..., None, :]
+            - t_all[..., None] * d2[..., None, :])
+    sq = (diff * diff).sum(axis=-1)
     sq[..., 0] = np.where(ok, sq[..., 0], np.inf)
     best = np.argmin(sq, axis=-1)[..., None]
     s = np.take_along_axis(s_all, best, axis=-1)[..., 0]
@@ -170,37 +170,43 @@ def _any_perpendicular(d: FloatArray) -> FloatArray:
     return np.where(norm > 0.0, n / np.where(norm > 0.0, norm, 1.0), z)
 
 
+def _unit(v: FloatArray, tol: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """``v / |v|`` where ``|v| > tol`` (and ``v`` elsewhere), with that mask (..., 1)."""
+    n = np.sqrt(_dot(v, v))[..., None]
+    ok = n > tol[..., None]
+    return v / np.where(ok, n, 1.0), ok
+
+
 def _normal(
-    axis_a: FloatArray, axis_b: FloatArray, d1: FloatArray, d2: FloatArray,
-    ca: FloatArray, cb: FloatArray, scale: FloatArray,
+    axis_a: FloatArray, axis_b: FloatArray,
+    a0: FloatArray, a1: FloatArray, b0: FloatArray, b1: FloatArray,
 ) -> FloatArray:
     """Unit normal from A to B, with fallbacks when the axes touch."""
-    def unit(v: FloatArray, tol: FloatArray) -> tuple[FloatArray, FloatArray]:
-        n = np.linalg.norm(v, axis=-1, keepdims=True)
-        ok = n > tol[..., None]
-        return v / np.where(ok, n, 1.0), ok
-
-    tol = _ZERO_TOL * scale
-
-    centres = cb - ca
-    # 1. The closest-point direction, whenever the axes are apart.
-    n1, ok1 = unit(axis_b - axis_a, tol)
+    shape = axis_a.shape
+    scale = 1.0 + np.maximum(np.maximum(np.abs(a0), np.abs(a1)),
+                             np.maximum(np.abs(b0), np.abs(b1))).max(axis=-1)
+    tol = _ZERO_TOL * scale + np.zeros(shape[:-1])
+    # 1. The closest-point direction, whenever the axes are apart.  This is the common case,
+    #    so the fallbacks are only computed when some pair needs one.
+    n1, ok1 = _unit(axis_b - axis_a, tol)
+    if np.all(ok1):
+        return n1
+    d1 = a1 - a0 + np.zeros(shape)
+    d2 = b1 - b0 + np.zeros(shape)
+    centres = 0.5 * (b0 + b1 - a0 - a1) + np.zeros(shape)
     # 2. Crossing axes: the common perpendicular of the two lines is the direction of the
     #    smallest translation that separates them; orient it from A's centre towards B's.
-    n2, ok2 = unit(
-        np.cross(d1, d2),
-        _ZERO_TOL * np.linalg.norm(d1, axis=-1) * np.linalg.norm(d2, axis=-1) + tol * tol,
-    )
+    n2, ok2 = _unit(np.cross(d1, d2),
+                    _ZERO_TOL * np.sqrt(_dot(d1, d1) * _dot(d2, d2)) + tol * tol)
     n2 = np.where(_dot(n2, centres)[..., None] < 0.0, -n2, n2)
     # 3. Parallel or collinear touching axes (or a point on the other axis): the part of the
     #    centre offset perpendicular to the (longer) axis, else any perpendicular.
     dl = np.where((_dot(d1, d1) >= _dot(d2, d2))[..., None], d1, d2)
-    dl_u, dl_ok = unit(dl, tol)
-    perp = centres - _dot(centres, dl_u)[..., None] * dl_u
-    n3, ok3 = unit(perp, tol)
+    dl_u, dl_ok = _unit(dl, tol)
+    n3, ok3 = _unit(centres - _dot(centres, dl_u)[..., None] * dl_u, tol)
     n4 = _any_perpendicular(dl_u)
     # 4. Two coincident points: any fixed direction (+z).
-    n5 = np.broadcast_to(np.array([0.0, 0.0, 1.0]), n1.shape)
+    n5 = np.broadcast_to(np.array([0.0, 0.0, 1.0]), shape)
     n = np.where(dl_ok, np.where(ok3, n3, n4), n5)
     n = np.where(ok2, n2, n)
     return np.where(ok1, n1, n)
@@ -246,14 +252,8 @@ def capsule_distance(
     ra = np.asarray(ra, dtype=float)
     rb = np.asarray(rb, dtype=float)
     s, t, pa, pb = segment_closest_points(a0, a1, b0, b1)
-    a0, a1, b0, b1 = np.broadcast_arrays(a0, a1, b0, b1)
-    d1 = a1 - a0
-    d2 = b1 - b0
-    ca = 0.5 * (a0 + a1)
-    cb = 0.5 * (b0 + b1)
-    scale = 1.0 + np.max(np.abs(np.stack([a0, a1, b0, b1], axis=-1)), axis=(-1, -2))
-    normal = _normal(pa, pb, d1, d2, ca, cb, scale)
-    seg = np.linalg.norm(pb - pa, axis=-1)
+    normal = _normal(pa, pb, a0, a1, b0, b1)
+    seg = np.sqrt(_dot(pb - pa, pb - pa))
     distance = seg - ra - rb
     p_a = pa + ra[..., None] * normal
     p_b = pb - rb[..., None] * normal
