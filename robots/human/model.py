@@ -139,15 +139,18 @@ class Anthropometry:
 
 def _rot(axis: int, angle: NDArray) -> NDArray:
     """Rotation matrices about a coordinate axis, shape (..., 3, 3); complex-safe."""
+    angle = np.asarray(angle)
     c, s = np.cos(angle), np.sin(angle)
-    one, zero = np.ones_like(c), np.zeros_like(c)
-    if axis == 0:
-        rows = [[one, zero, zero], [zero, c, -s], [zero, s, c]]
-    elif axis == 1:
-        rows = [[c, zero, s], [zero, one, zero], [-s, zero, c]]
-    else:
-        rows = [[c, -s, zero], [s, c, zero], [zero, zero, one]]
-    return np.stack([np.stack(r, axis=-1) for r in rows], axis=-2)
+    R = np.zeros((*angle.shape, 3, 3), dtype=c.dtype)
+    i, j = [k for k in range(3) if k != axis]
+    R[..., axis, axis] = 1.0
+    R[..., i, i] = c
+    R[..., j, j] = c
+    # About y the sine signs swap: R_y = [[c, 0, s], [0, 1, 0], [-s, 0, c]].
+    sign = -1.0 if axis == 1 else 1.0
+    R[..., i, j] = -sign * s
+    R[..., j, i] = sign * s
+    return R
 
 
 def _apply(R: NDArray, v: ArrayLike) -> NDArray:
@@ -262,10 +265,19 @@ class HumanModel:
             Velocities of ``P0`` and ``P1`` (m/s): the directional derivative of the forward
             kinematics along ``qdot``, by a complex step (no subtraction, so no round-off).
         """
+        _, _, V0, V1 = self.capsules_and_velocities(q, qdot)
+        return V0, V1
+
+    def capsules_and_velocities(
+        self, q: ArrayLike, qdot: ArrayLike
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """``P0, P1`` (:meth:`capsules`) and ``V0, V1`` (:meth:`capsule_velocities`) from a
+        single complex-step pass: the real part of ``f(q + i h qdot)`` is ``f(q)`` to
+        rounding for ``h = 1e-30``."""
         q = np.asarray(q, dtype=float)
         qdot = np.asarray(qdot, dtype=float)
         P0, P1, _ = self.capsules(q + 1j * _COMPLEX_STEP * qdot)
-        return P0.imag / _COMPLEX_STEP, P1.imag / _COMPLEX_STEP
+        return P0.real, P1.real, P0.imag / _COMPLEX_STEP, P1.imag / _COMPLEX_STEP
 
     def arm_angles_for_target(
         self, q_body: ArrayLike, side: str, target: ArrayLike

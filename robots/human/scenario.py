@@ -200,8 +200,8 @@ class Scenario:
             Capsule end points, their velocities, radii, names and bounds.
         """
         q, qdot = self.pose(t)
-        P0, P1, radii = self.model.capsules(q)
-        V0, V1 = self.model.capsule_velocities(q, qdot)
+        P0, P1, V0, V1 = self.model.capsules_and_velocities(q, qdot)
+        radii = self.model.radii
         v_max, a_max = self.bounds.per_capsule(self.model.names)
         t_out = float(t) if np.ndim(t) == 0 else np.asarray(t, dtype=float)
         return HumanState(

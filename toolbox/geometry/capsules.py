@@ -245,8 +245,9 @@ def capsule_distance(
     3. any unit vector perpendicular to the axes (a fixed construction);
     4. ``+z`` when both capsules are spheres at the same centre.
 
-    Each fallback depends continuously on the geometry where it applies, so a controller
-    that linearises ``distance`` along ``normal`` sees no random sign flips.
+    The choice is deterministic (no random direction): the same geometry always gives the
+    same normal, and where a sign has to be chosen (fallbacks 1 and 2) it is the one for
+    which moving A along ``-normal`` takes A's centre away from B's.
     """
     a0, a1, b0, b1 = _as_points(a0, a1, b0, b1)
     ra = np.asarray(ra, dtype=float)
