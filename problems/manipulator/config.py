@@ -1,0 +1,161 @@
+"""Parameters of the manipulator instance, with the paper's values as defaults."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields, replace
+
+import numpy as np
+
+from toolbox.errors import ModelError
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Hybrid MPC of Casalino, Rocco and Prandini, and the shared task and safety settings.
+
+    Attributes
+    ----------
+    Ts : float
+        Sample time, s (paper: 0.05).
+    N : int
+        Horizon, stages (paper: 5).
+    w_q : float
+        Weight of ``||q_{k+i} - q_f||^2`` per stage (paper: W_q,i = 2 I).
+    w_soft, w_hard : float
+        Weights of the soft and hard mode binaries (paper: W_delta = blockdiag(I, 1.5 I)).
+    w_f : float
+        Weight of ``||f||^2``, (rad/s^2)^-2. The paper gives no figure; 1e-3 makes a full
+        hard acceleration of 6 rad/s^2 on four joints cost 0.14, a tenth of one hard step.
+    w_switch : float
+        Weight of the switching (chattering) penalty (paper: 1).
+    d_min : float
+        Clearance kept between robot capsules and the human's swept volumes, m.
+    pair_cutoff : float
+        Capsule pairs farther than this get no safety row (no motion within the horizon
+        can close it), m.
+    max_pairs : int
+        Safety rows per stage (the closest pairs first).
+    v_task_scale, a_task_scale : float
+        Fraction of the robot's velocity and acceleration limits given to the trajectory
+        generator for the nominal task (a collaborative speed); safety actions (hard
+        acceleration, braking) may use the full limits.
+    dodge_scale : float
+        Fraction of the limits for the soft dodge trajectory.
+    j_max : float
+        Jerk limit of the trajectory generator, rad/s^3 (inf: acceleration-limited).
+    csf_gain, csf_range, csf_gamma : float
+        Kinetostatic safety field: gain (rad per unit field), distance where it vanishes
+        (m), kinetic factor gamma >= 1.
+    dodge_step : float
+        Largest joint change towards q_ev, rad.
+    task_step : float
+        Clip of the Cartesian task step in q_ev, m.
+    goal_tolerance : float
+        Task complete at a goal when every joint is within this, rad, and at rest.
+    rest_tolerance : float
+        Joint speed below which the arm counts as at rest, rad/s.
+    backend : str
+        MIQP backend.
+    time_budget : float
+        Time allowed for one MIQP solve, s; beyond it the step falls back.
+    human_horizon : float or None
+        Horizon of the swept volumes, s (None: N Ts).
+    """
+
+    Ts: float = 0.05
+    N: int = 5
+    w_q: float = 2.0
+    w_soft: float = 1.0
+    w_hard: float = 1.5
+    w_f: float = 1e-3
+    w_switch: float = 1.0
+    d_min: float = 0.05
+    pair_cutoff: float = 0.6
+    max_pairs: int = 10
+    v_task_scale: float = 0.1
+    a_task_scale: float = 0.25
+    dodge_scale: float = 0.25
+    j_max: float = float("inf")
+    csf_gain: float = 0.05
+    csf_range: float = 0.5
+    csf_gamma: float = 1.5
+    dodge_step: float = 0.4
+    task_step: float = 0.05
+    goal_tolerance: float = 0.01
+    rest_tolerance: float = 0.02
+    backend: str = "daqp"
+    time_budget: float = 0.04
+    human_horizon: float | None = None
+    extra: dict = field(default_factory=dict, compare=False)
+
+    def __post_init__(self) -> None:
+        positive = ("Ts", "w_q", "pair_cutoff", "v_task_scale", "a_task_scale", "dodge_scale",
+                    "goal_tolerance", "rest_tolerance", "time_budget", "csf_range")
+        for name in positive:
+            if not getattr(self, name) > 0:
+                raise ModelError(f"ControllerConfig.{name} must be > 0, got "
+                                 f"{getattr(self, name)!r}")
+        for name in ("w_soft", "w_hard", "w_f", "w_switch", "d_min", "csf_gain"):
+            if not getattr(self, name) >= 0:
+                raise ModelError(f"ControllerConfig.{name} must be >= 0, got "
+                                 f"{getattr(self, name)!r}")
+        if not isinstance(self.N, (int, np.integer)) or self.N < 1:
+            raise ModelError(f"ControllerConfig.N must be a positive integer, got {self.N!r}")
+        if not isinstance(self.max_pairs, (int, np.integer)) or self.max_pairs < 1:
+            raise ModelError("ControllerConfig.max_pairs must be a positive integer")
+        if self.csf_gamma < 1:
+            raise ModelError("ControllerConfig.csf_gamma must be >= 1 (Polverini et al.)")
+        for name in ("v_task_scale", "a_task_scale", "dodge_scale"):
+            if getattr(self, name) > 1:
+                raise ModelError(f"ControllerConfig.{name} is a fraction of the robot's limits "
+                                 "and must be <= 1")
+
+    @property
+    def horizon_s(self) -> float:
+        """Swept-volume horizon, s."""
+        return self.human_horizon if self.human_horizon is not None else self.N * self.Ts
+
+    def with_(self, **changes) -> ControllerConfig:
+        """A copy with some fields changed (unknown names raise)."""
+        known = {f.name for f in fields(self)}
+        bad = set(changes) - known
+        if bad:
+            raise ModelError(f"unknown controller setting(s) {sorted(bad)}; known: "
+                             f"{sorted(known)}")
+        return replace(self, **changes)
+
+
+@dataclass(frozen=True)
+class ISOConfig:
+    """ISO/TS 15066 speed and separation monitoring figures.
+
+    S_p = v_h (T_r + T_s) + v_r T_r + B + C + Z_d + Z_r.
+
+    Attributes
+    ----------
+    v_h : float
+        Human approach speed, m/s (ISO: 1.6; 2.0 near the robot for arms).
+    T_r : float
+        Robot reaction time, s (here one control step plus sensing: 0.1).
+    a_stop : float
+        Braking deceleration of the robot's points, m/s^2, giving T_s = v_r / a_stop and
+        B = v_r^2 / (2 a_stop).
+    C : float
+        Intrusion distance, m (0: the capsules already enclose the body).
+    Z_d, Z_r : float
+        Position uncertainties of the sensing and of the robot, m.
+    """
+
+    v_h: float = 1.6
+    T_r: float = 0.1
+    a_stop: float = 2.0
+    C: float = 0.0
+    Z_d: float = 0.02
+    Z_r: float = 0.01
+
+    def protective_distance(self, v_r: float) -> float:
+        """S_p for robot speed ``v_r`` towards the human, m."""
+        v_r = max(float(v_r), 0.0)
+        T_s = v_r / self.a_stop
+        B = v_r ** 2 / (2.0 * self.a_stop)
+        return self.v_h * (self.T_r + T_s) + v_r * self.T_r + B + self.C + self.Z_d + self.Z_r

@@ -1,0 +1,317 @@
+"""The controllers compared on the manipulator: hybrid MPC (the paper), the strategy of
+its reference [3] (one-step avoidance), ISO/TS 15066 speed and separation monitoring, and
+the nominal trajectory that ignores the human.
+
+Every controller maps (t, q, qd, target, human state) to a joint acceleration held over
+the next sample interval, with the mode it used.  None of them sees the human's future.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import daqp
+import numpy as np
+
+from toolbox.errors import ModelError
+from toolbox.geometry import pairwise_capsule_distance, swept_capsules
+from toolbox.solution import Status
+
+from .config import ControllerConfig, ISOConfig
+from .hybrid_model import manipulator_mpc
+from .safety import robot_geometry, safety_rows
+from .safety_field import dodge_configuration
+from .trajectory import TrajectoryGenerator, braking
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class Command:
+    """One control step's output.
+
+    u : joint acceleration over [t, t + Ts), rad/s^2; mode : name of the active mode;
+    solve_time_s : time in the optimiser, s; fallback : True when the safe fallback was
+    applied; info : extras (status, distances, q_ev ...).
+    """
+
+    u: np.ndarray
+    mode: str
+    solve_time_s: float = 0.0
+    fallback: bool = False
+    info: dict = field(default_factory=dict)
+
+
+def swept_volumes(human, horizon: float):
+    """Swept capsules of the human over ``horizon`` s; a human faster than the assumed
+    bounds gets bounds raised to the measured speed (and the event is logged)."""
+    try:
+        return human.swept(horizon), False
+    except ModelError:
+        speed = np.maximum(np.linalg.norm(human.V0, axis=-1), np.linalg.norm(human.V1, axis=-1))
+        v_max = np.maximum(human.v_max, speed * 1.05)
+        log.warning("human faster than the assumed bound (%.2f m/s); swept volumes enlarged",
+                    float(speed.max()))
+        return swept_capsules(human.P0, human.P1, human.V0, human.V1, human.radii, horizon,
+                              v_max, human.a_max), True
+
+
+class Controller:
+    """Common part: robot, limits, trajectory generator of the task."""
+
+    name = "controller"
+    modes: tuple[str, ...] = ()
+
+    def __init__(self, robot, cfg: ControllerConfig | None = None) -> None:
+        self.robot = robot
+        self.cfg = cfg or ControllerConfig()
+        self.tga = TrajectoryGenerator(robot.v_max * self.cfg.v_task_scale,
+                                       robot.a_max * self.cfg.a_task_scale, self.cfg.j_max)
+
+    def reset(self) -> None:
+        """Forget the previous step."""
+
+    def nominal(self, q, qd, target) -> np.ndarray:
+        """Nominal accelerations (N, n) towards ``target``."""
+        return self.tga.accelerations(q, qd, target, self.cfg.Ts, self.cfg.N)
+
+    def brake(self, qd) -> np.ndarray:
+        """Maximal braking acceleration, rad/s^2."""
+        return braking(qd, self.robot.a_max, self.cfg.Ts)
+
+    def command(self, t: float, q, qd, target, human) -> Command:  # pragma: no cover
+        raise NotImplementedError
+
+
+class NominalController(Controller):
+    """The nominal trajectory, ignoring the human."""
+
+    name = "nominal"
+    modes = ("nominal",)
+
+    def command(self, t, q, qd, target, human) -> Command:
+        return Command(self.nominal(q, qd, target)[0], "nominal")
+
+
+class HybridController(Controller):
+    """The paper's hybrid MPC: nominal, soft (safety field dodge) and hard (free f) modes.
+
+    Parameters
+    ----------
+    robot : robots.Robot
+    cfg : ControllerConfig
+    solver_fault : callable ``step -> bool``, optional
+        Fault injection: when it returns True the solve is treated as failed.
+    mpc_options : dict
+        Passed to :class:`toolbox.mpc.HybridMPC` (formulation, presolve...).
+    """
+
+    name = "hybrid"
+    modes = ("nominal", "soft", "hard")
+
+    def __init__(self, robot, cfg: ControllerConfig | None = None, solver_fault=None,
+                 **mpc_options) -> None:
+        super().__init__(robot, cfg)
+        c = self.cfg
+        self.mpc = manipulator_mpc(robot.q_lower, robot.q_upper, robot.v_max, robot.a_max, c,
+                                   **mpc_options)
+        self.dodge_tga = TrajectoryGenerator(robot.v_max * c.dodge_scale,
+                                             robot.a_max * c.dodge_scale, c.j_max)
+        self.solver_fault = solver_fault
+        self.steps = 0
+
+    def reset(self) -> None:
+        self.mpc.reset()
+        self.steps = 0
+
+    def parameters(self, q, qd, target, human) -> tuple[dict, dict]:
+        """The MIQP parameters of this step and diagnostics."""
+        c, robot = self.cfg, self.robot
+        swept, too_fast = swept_volumes(human, c.horizon_s)
+        geo = robot_geometry(robot, q)
+        rows = safety_rows(geo, swept.p0, swept.p1, swept.radius, c)
+        u_nom = self.nominal(q, qd, target)
+        q_ev = dodge_configuration(q, qd, robot.ee_position(q), robot.ee_position(target),
+                                   robot.ee_jacobian(q), geo, rows, robot.q_lower,
+                                   robot.q_upper, c)
+        u_dodge = self.dodge_tga.accelerations(q, qd, q_ev, c.Ts, c.N)
+        params = {"u_nom": u_nom, "u_dodge": u_dodge, "q_f": target, "q_now": q,
+                  "E": rows.E, "H": rows.H}
+        info = {"swept_distance": rows.min_distance, "pairs": int(len(rows.pairs)),
+                "q_ev": q_ev, "human_too_fast": too_fast, "_rows": rows}
+        return params, info
+
+    def command(self, t, q, qd, target, human) -> Command:
+        c = self.cfg
+        params, info = self.parameters(q, qd, target, human)
+        x0 = np.concatenate([np.clip(q, self.robot.q_lower, self.robot.q_upper),
+                             np.clip(qd, -self.robot.v_max, self.robot.v_max)])
+        self.steps += 1
+        if self.solver_fault is not None and self.solver_fault(self.steps):
+            info["status"] = "injected_fault"
+            info.pop("_rows")
+            log.warning("t=%.2f s: solver fault injected; braking", t)
+            self.mpc.reset()
+            return Command(self.brake(qd), "fallback", 0.0, True, info)
+        u_vec, sol = self.mpc.step(x0, params, time_limit=c.time_budget)
+        info["status"] = sol.status.value
+        info["nodes"] = sol.nodes
+        if sol.status is Status.OPTIMAL:
+            info.pop("_rows")
+            return Command(self._applied(sol, params), self._mode(sol), sol.solve_time_s,
+                           False, info)
+        if sol.status is Status.TIME_LIMIT_FEASIBLE:
+            # an incumbent satisfies every row, safety included: apply it, flag it
+            log.warning("t=%.2f s: MIQP over its time budget; applying the incumbent", t)
+            info.pop("_rows")
+            sol = _with_variables(self.mpc, sol, x0, params)
+            return Command(self._applied(sol, params), self._mode(sol), sol.solve_time_s,
+                           True, info)
+        return self._fallback(t, q, qd, target, human, sol, info)
+
+    def _fallback(self, t, q, qd, target, human, sol, info) -> Command:
+        """No safe MIQP answer: the one-step evasive QP, otherwise a braking stop."""
+        rows = info.pop("_rows")
+        u, ok = one_step_avoidance(self.robot, self.cfg, q, qd, target, rows)
+        what = "one-step evasive correction" if ok else "braking"
+        log.warning("t=%.2f s: MIQP %s (%s); %s", t, sol.status.value, sol.message, what)
+        return Command(u if ok else self.brake(qd), "fallback", sol.solve_time_s, True, info)
+
+    @staticmethod
+    def _mode(sol) -> str:
+        d1, d2 = float(sol.variables["d1"][0, 0]), float(sol.variables["d2"][0, 0])
+        return "hard" if d2 > 0.5 else "soft" if d1 > 0.5 else "nominal"
+
+    def _applied(self, sol, params) -> np.ndarray:
+        """The acceleration that eq. 5 applies at stage 0."""
+        d1 = np.rint(sol.variables["d1"][0, 0])
+        d2 = np.rint(sol.variables["d2"][0, 0])
+        un, ud = params["u_nom"][0], params["u_dodge"][0]
+        f = sol.variables["f"][0]
+        return un + d1 * (ud - un) + d2 * (f - un)
+
+
+def _with_variables(mpc, sol, x0, params):
+    from dataclasses import replace
+
+    if sol.variables:
+        return sol
+    return replace(sol, variables=mpc.trajectories(sol.x, mpc.parameter_vector(x0, params)))
+
+
+class BaselineController(Controller):
+    """Reference [3] as the paper describes it: nominal mode, and when the next step would
+    violate a safety row (eq. 2), an avoidance mode whose corrective acceleration solves a
+    one-step-ahead QP (myopic)."""
+
+    name = "baseline"
+    modes = ("nominal", "avoidance")
+
+    def command(self, t, q, qd, target, human) -> Command:
+        c, robot = self.cfg, self.robot
+        swept, _ = swept_volumes(human, c.horizon_s)
+        geo = robot_geometry(robot, q)
+        rows = safety_rows(geo, swept.p0, swept.p1, swept.radius, c)
+        u_nom = self.nominal(q, qd, target)[0]
+        dq = c.Ts * qd + 0.5 * c.Ts ** 2 * u_nom
+        info = {"swept_distance": rows.min_distance}
+        if np.all(rows.E @ dq <= rows.H + 1e-12):
+            return Command(u_nom, "nominal", 0.0, False, info)
+        t0 = time.perf_counter()
+        u, ok = self._avoidance(q, qd, target, rows)
+        dt = time.perf_counter() - t0
+        if not ok:
+            log.warning("t=%.2f s: baseline avoidance QP infeasible; braking", t)
+            return Command(self.brake(qd), "avoidance", dt, True, info)
+        return Command(u, "avoidance", dt, False, info)
+
+    def _avoidance(self, q, qd, target, rows) -> tuple[np.ndarray, bool]:
+        return one_step_avoidance(self.robot, self.cfg, q, qd, target, rows)
+
+
+def one_step_avoidance(robot, cfg: ControllerConfig, q, qd, target, rows,
+                       rho: float = 1e4) -> tuple[np.ndarray, bool]:
+    """The myopic corrective acceleration: one step ahead, safety rows softened.
+
+    min  w_q ||q1 - q_f||^2 + w_f ||u||^2 + rho ||s||^2
+    s.t. E (q1 - q) <= H + s, s >= 0, |u| <= a_max, |qd + Ts u| <= v_max, q1 in limits,
+
+    with q1 = q + Ts qd + Ts^2/2 u.  The slack makes it move away as far as one step allows
+    when the clearance is already below d_min, instead of reporting infeasibility.
+    Returns the acceleration (rad/s^2) and whether the QP was solved.
+    """
+    Ts, n, m = cfg.Ts, robot.n, len(rows.H)
+    a = 0.5 * Ts ** 2
+    q_free = q + Ts * qd
+    H = np.zeros((n + m, n + m))
+    H[:n, :n] = 2 * (cfg.w_q * a * a + cfg.w_f) * np.eye(n)
+    H[n:, n:] = 2 * rho * np.eye(m)
+    f = np.concatenate([2 * cfg.w_q * a * (q_free - target), np.zeros(m)])
+    A = np.zeros((m + 2 * n, n + m))
+    A[:m, :n], A[:m, n:] = rows.E * a, -np.eye(m)
+    A[m:m + n, :n] = np.eye(n) * Ts
+    A[m + n:, :n] = np.eye(n) * a
+    ub = np.concatenate([rows.H - rows.E @ (Ts * qd), robot.v_max - qd, robot.q_upper - q_free])
+    lb = np.concatenate([np.full(m, -1e30), -robot.v_max - qd, robot.q_lower - q_free])
+    bu = np.concatenate([robot.a_max, np.full(m, 1e30), ub])
+    bl = np.concatenate([-robot.a_max, np.zeros(m), lb])
+    x, _, exitflag, _ = daqp.solve(H, f, A, bu, bl)
+    return np.asarray(x)[:n], exitflag == 1
+
+
+class SSMController(Controller):
+    """ISO/TS 15066 speed and separation monitoring on the nominal path: the task speed is
+    scaled down with the separation, and below the protective separation distance S_p
+    (at zero robot speed) the robot makes a protective stop."""
+
+    name = "ssm"
+    modes = ("nominal", "scaled", "stopped")
+
+    def __init__(self, robot, cfg: ControllerConfig | None = None,
+                 iso: ISOConfig | None = None) -> None:
+        super().__init__(robot, cfg)
+        self.iso = iso or ISOConfig()
+        self.v_task = robot.v_max * self.cfg.v_task_scale
+        self.a_task = robot.a_max * self.cfg.a_task_scale
+
+    def command(self, t, q, qd, target, human) -> Command:
+        c, iso = self.cfg, self.iso
+        P0, P1, r = self.robot.capsule_endpoints(q)
+        sep = float(np.min(pairwise_capsule_distance(P0, P1, r, human.P0, human.P1,
+                                                     human.radii).distance))
+        info = {"separation": sep}
+        if sep <= iso.protective_distance(0.0):
+            return Command(self.brake(qd), "stopped", 0.0, False, info)
+        v_allow = _allowed_speed(sep, iso)
+        J0, J1 = self.robot.capsule_jacobians(q)
+        # Cartesian speed of the fastest capsule end at full task speed (upper bound)
+        v_full = float(np.max(np.abs(np.concatenate([J0, J1])) @ self.v_task))
+        scale = min(1.0, v_allow / max(v_full, 1e-9))
+        if scale >= 1.0:
+            return Command(self.nominal(q, qd, target)[0], "nominal", 0.0, False, info)
+        tga = TrajectoryGenerator(np.maximum(self.v_task * scale, 1e-4), self.a_task, c.j_max)
+        u = tga.accelerations(q, qd, target, c.Ts, 1)[0]
+        # the new speed limit may be below the current speed: brake down to it
+        over = np.abs(qd) > self.v_task * scale
+        u = np.where(over, -np.sign(qd) * np.minimum(self.robot.a_max,
+                                                      (np.abs(qd) - self.v_task * scale) / c.Ts),
+                     u)
+        info["scale"] = scale
+        return Command(u, "scaled", 0.0, False, info)
+
+
+def _allowed_speed(sep: float, iso: ISOConfig) -> float:
+    """Largest robot speed v with S_p(v) <= sep (S_p is increasing in v), m/s."""
+    lo, hi = 0.0, 10.0
+    if iso.protective_distance(hi) <= sep:
+        return hi
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if iso.protective_distance(mid) <= sep else (lo, mid)
+    return lo
+
+
+CONTROLLERS = {"hybrid": HybridController, "baseline": BaselineController,
+               "ssm": SSMController, "nominal": NominalController}

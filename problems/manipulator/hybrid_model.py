@@ -1,0 +1,70 @@
+"""The paper's switched system (eq. 5) declared through the generic hybrid layer.
+
+Three accelerations per stage: the nominal one (a known parameter sequence from the
+trajectory generator), the soft dodge (another known sequence) and the hard correction f
+(a decision, |f| <= a_max).  Binaries d1 (soft) and d2 (hard), at most one active
+(eq. 12).  The product d2 * Ts * f is handed to the layer, which derives z and the big-M
+rows of eq. 6 from the bounds of f (and then eliminates f, since it enters nowhere else).
+
+    qd_{k+1} = qd_k + Ts u_nom + d1 Ts (u_dodge - u_nom) - d2 Ts u_nom + z,  z = d2 Ts f
+    q_{k+1}  = q_k + Ts/2 (qd_k + qd_{k+1})
+
+Safety (eq. 3): with the frozen rows E = n' J and H = d - d_min at the current q_k,
+``E (q_{k+h} - q_k) <= H`` for h = 1..N.  Since q_{k+h} - q_k = Ts/2 (qd_k + 2 sum qd + qd_{k+h})
+under eq. 5, this is eq. 3 with the paper's E scaled by 2/Ts.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from toolbox.hybrid import AtMostOne, Cost, HybridSystem
+from toolbox.mpc import HybridMPC
+
+from .config import ControllerConfig
+
+
+def manipulator_system(q_lower: np.ndarray, q_upper: np.ndarray, v_max: np.ndarray,
+                       a_max: np.ndarray, cfg: ControllerConfig) -> HybridSystem:
+    """The hybrid system for ``n`` actuated joints with limits (rad, rad/s, rad/s^2)."""
+    n = len(a_max)
+    Ts = cfg.Ts
+    s = HybridSystem("manipulator")
+    q = s.state("q", n, lb=q_lower, ub=q_upper)
+    qd = s.state("qd", n, lb=-np.asarray(v_max), ub=v_max)
+    f = s.input("f", n, lb=-np.asarray(a_max), ub=a_max)
+    d1 = s.binary("d1")
+    d2 = s.binary("d2")
+    u_nom = s.parameter("u_nom", n)
+    u_dodge = s.parameter("u_dodge", n)
+    q_f = s.parameter("q_f", n)
+    q_now = s.parameter("q_now", n)
+    E = s.parameter("E", (cfg.max_pairs, n))
+    H = s.parameter("H", cfg.max_pairs)
+    z = s.product(d2, Ts * f, name="z")
+    qd_next = qd + Ts * u_nom + d1 * Ts * (u_dodge - u_nom) - d2 * Ts * u_nom + z
+    s.set_dynamics(qd, qd_next)
+    q_next = q + 0.5 * Ts * (qd + qd_next)
+    s.set_dynamics(q, q_next)
+    s.add_logic(AtMostOne(d1, d2), name="one_mode")
+    s.constraint(E @ (q_next - q_now), ub=H, name="safety")
+    return s
+
+
+def manipulator_cost(s: HybridSystem, cfg: ControllerConfig) -> Cost:
+    """Eq. 13 with the switching penalty: W_q on q - q_f, W_delta on (d1, d2), W_f on f."""
+    v = s.variables
+    q, q_f = v["q"].sym, v["q_f"].sym
+    cost = Cost().track(q, cfg.w_q, ref=q_f, terminal_weight=cfg.w_q)
+    cost.track(v["d1"].sym, cfg.w_soft).track(v["d2"].sym, cfg.w_hard)
+    cost.track(v["f"].sym, cfg.w_f)
+    if cfg.w_switch > 0:
+        cost.switch_penalty(v["d1"].sym, cfg.w_switch).switch_penalty(v["d2"].sym, cfg.w_switch)
+    return cost
+
+
+def manipulator_mpc(q_lower, q_upper, v_max, a_max, cfg: ControllerConfig,
+                    **mpc_options) -> HybridMPC:
+    """The parametric hybrid MPC, built once."""
+    s = manipulator_system(q_lower, q_upper, v_max, a_max, cfg)
+    return HybridMPC(s, manipulator_cost(s, cfg), cfg.N, backend=cfg.backend, **mpc_options)

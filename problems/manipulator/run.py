@@ -1,0 +1,173 @@
+"""Closed-loop runs of a controller on a robot and a scenario, with the safety audit."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from toolbox.geometry import pairwise_capsule_distance
+
+from .config import ControllerConfig, ISOConfig
+from .controllers import CONTROLLERS
+from .task import PickAndPlace
+
+SUBSTEPS = 5  # true distances are checked at this many instants per sample interval
+
+
+@dataclass
+class RunLog:
+    """Per-step records of one run (arrays of length steps, q and qd of steps + 1)."""
+
+    t: list = field(default_factory=list)
+    q: list = field(default_factory=list)
+    qd: list = field(default_factory=list)
+    u: list = field(default_factory=list)
+    mode: list = field(default_factory=list)
+    distance: list = field(default_factory=list)
+    swept_distance: list = field(default_factory=list)
+    s_p: list = field(default_factory=list)
+    solve_ms: list = field(default_factory=list)
+    step_ms: list = field(default_factory=list)
+    fallback: list = field(default_factory=list)
+    status: list = field(default_factory=list)
+    phase: list = field(default_factory=list)
+
+
+def true_distance(robot, q0, qd0, u, human_at, t: float, Ts: float) -> float:
+    """Smallest true robot-human distance over [t, t + Ts], sampled at SUBSTEPS instants."""
+    best = np.inf
+    for i in range(SUBSTEPS + 1):
+        tau = Ts * i / SUBSTEPS
+        q = q0 + tau * qd0 + 0.5 * tau ** 2 * u
+        h = human_at(t + tau)
+        P0, P1, r = robot.capsule_endpoints(q)
+        d = pairwise_capsule_distance(P0, P1, r, h.P0, h.P1, h.radii).distance
+        best = min(best, float(d.min()))
+    return best
+
+
+def robot_speed(robot, q, qd) -> float:
+    """Largest speed of a capsule end point, m/s (the v_r of the ISO audit)."""
+    J0, J1 = robot.capsule_jacobians(q)
+    return float(np.max(np.linalg.norm(np.concatenate([J0, J1]) @ qd, axis=-1)))
+
+
+def run(robot, scenario, controller: str = "hybrid", cfg: ControllerConfig | None = None,
+        iso: ISOConfig | None = None, t_max: float = 90.0, progress: bool = False,
+        controller_options: dict | None = None) -> tuple[dict, RunLog]:
+    """Run one controller until the task is done or ``t_max`` (s) passes.
+
+    Returns
+    -------
+    metrics : dict
+        JSON-ready figures (see :func:`metrics`).
+    log : RunLog
+        Per-step records.
+    """
+    cfg = cfg or ControllerConfig()
+    iso = iso or ISOConfig()
+    if controller not in CONTROLLERS:
+        from toolbox.errors import ModelError
+
+        raise ModelError(f"unknown controller {controller!r}; use one of {sorted(CONTROLLERS)}")
+    ctrl = CONTROLLERS[controller](robot, cfg, **(controller_options or {}))
+    task = PickAndPlace.from_robot(robot, cfg.goal_tolerance, cfg.rest_tolerance)
+    q = np.array(robot.named_configurations["pick"], float)
+    qd = np.zeros(robot.n)
+    Ts = cfg.Ts
+    log = RunLog()
+    log.q.append(q.copy())
+    log.qd.append(qd.copy())
+    steps = int(round(t_max / Ts))
+    for k in range(steps):
+        t = k * Ts
+        human = scenario.state(t)
+        t0 = time.perf_counter()
+        cmd = ctrl.command(t, q, qd, task.target, human)
+        step_ms = (time.perf_counter() - t0) * 1e3
+        u = np.clip(cmd.u, -robot.a_max, robot.a_max)
+        dist = true_distance(robot, q, qd, u, scenario.state, t, Ts)
+        v_r = robot_speed(robot, q, qd)
+        _record(log, t, u, cmd, dist, iso.protective_distance(v_r), step_ms, task.phase)
+        q = q + Ts * qd + 0.5 * Ts ** 2 * u
+        qd = qd + Ts * u
+        log.q.append(q.copy())
+        log.qd.append(qd.copy())
+        if progress and k % 20 == 0:
+            print(f"\r{controller:>8} t = {t:5.2f} s  phase {task.phase:<6} mode "
+                  f"{cmd.mode:<9} distance {dist:6.3f} m", end="", file=sys.stderr, flush=True)
+        if task.update(t + Ts, q, qd):
+            break
+    if progress:
+        print(file=sys.stderr)
+    return metrics(log, task, ctrl, robot, scenario, cfg), log
+
+
+def _record(log: RunLog, t, u, cmd, dist, s_p, step_ms, phase) -> None:
+    log.t.append(t)
+    log.u.append(u)
+    log.mode.append(cmd.mode)
+    log.distance.append(dist)
+    log.swept_distance.append(cmd.info.get("swept_distance", np.nan))
+    log.s_p.append(s_p)
+    log.solve_ms.append(cmd.solve_time_s * 1e3)
+    log.step_ms.append(step_ms)
+    log.fallback.append(cmd.fallback)
+    log.status.append(cmd.info.get("status", ""))
+    log.phase.append(phase)
+
+
+def _stats(values, qs=(50, 90, 99, 100)) -> dict:
+    a = np.asarray(values, float)
+    names = {50: "median", 90: "p90", 99: "p99", 100: "max"}
+    return {names[q]: (float(np.percentile(a, q)) if a.size else None) for q in qs}
+
+
+def metrics(log: RunLog, task: PickAndPlace, ctrl, robot, scenario,
+            cfg: ControllerConfig) -> dict:
+    """The figures of one run (the keys of metrics.json)."""
+    steps = len(log.t)
+    modes = list(ctrl.modes)
+    if "fallback" in log.mode and "fallback" not in modes:
+        modes.append("fallback")
+    frac = {m: (sum(1 for x in log.mode if x == m) / steps if steps else 0.0) for m in modes}
+    dist = np.asarray(log.distance)
+    below = np.asarray(log.distance) < np.asarray(log.s_p)
+    solve = [s for s, m in zip(log.solve_ms, log.mode) if s > 0] or [0.0]
+    return {
+        "controller": ctrl.name,
+        "robot": robot.name,
+        "scenario": scenario.name,
+        "backend": cfg.backend if ctrl.name == "hybrid" else None,
+        "completed": task.done,
+        "task_time_s": task.reached_at[-1] if task.done else None,
+        "goal_times_s": task.reached_at,
+        "steps": steps,
+        "mode_fraction": frac,
+        "min_distance_m": float(dist.min()) if steps else None,
+        "contacts": int(np.sum(dist <= 0.0)),
+        "time_below_sp_s": float(np.sum(below) * cfg.Ts),
+        "solve_time_ms": _stats(solve),
+        "step_time_ms": _stats(log.step_ms, (50, 99, 100)),
+        "fallbacks": int(np.sum(log.fallback)),
+        "Ts": cfg.Ts,
+        "N": cfg.N,
+    }
+
+
+def save(out: Path, metrics_: dict, log: RunLog) -> None:
+    """Write metrics.json and trajectory.npz into ``out``."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "metrics.json").write_text(json.dumps(metrics_, indent=2))
+    np.savez(out / "trajectory.npz", time=np.asarray(log.t), q=np.asarray(log.q),
+             qdot=np.asarray(log.qd), u=np.asarray(log.u), modes=np.asarray(log.mode),
+             distances=np.asarray(log.distance), swept_distances=np.asarray(log.swept_distance),
+             s_p=np.asarray(log.s_p), solve_ms=np.asarray(log.solve_ms),
+             step_ms=np.asarray(log.step_ms), fallback=np.asarray(log.fallback),
+             phase=np.asarray(log.phase))

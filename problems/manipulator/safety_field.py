@@ -1,0 +1,55 @@
+"""Kinetostatic safety field (Polverini, Zanchettin and Rocco 2014) and the dodge q_ev (eq. 4).
+
+    q_ev = q_k + J_N^+ (x_trg - x_k) + (I - J_N^+ J_N) q_CSF,   q_CSF = sum_h J_h' CSF_h
+
+Reading (method.md): CSF_h on control point h (the point of each robot capsule closest to
+each human capsule) points away from the human, grows as 1/distance and vanishes at
+``csf_range``; a kinetic factor (gamma + cos theta) / (gamma + 1), theta the angle between
+the point's velocity and the direction to the human, makes it stronger when the point
+moves towards the human.  The task step is clipped to ``task_step`` so that q_ev is a
+nearby dodge, the joint change to ``dodge_step``, and q_ev stays inside the limits.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .config import ControllerConfig
+from .safety import RobotGeometry, SafetyRows, point_jacobians
+
+
+def safety_field_torque(geo: RobotGeometry, rows: SafetyRows, qd: np.ndarray,
+                        cfg: ControllerConfig) -> np.ndarray:
+    """q_CSF = sum_h J_h' CSF_h, in joint space (n,)."""
+    dist = rows.distances
+    d = np.maximum(dist.distance, 0.01)
+    magnitude = np.maximum(1.0 / d - 1.0 / cfg.csf_range, 0.0)
+    if not np.any(magnitude > 0):
+        return np.zeros(geo.J0.shape[2])
+    Jp = point_jacobians(geo, dist)                      # (nr, nh, 3, n)
+    v = Jp @ qd                                          # (nr, nh, 3)
+    speed = np.linalg.norm(v, axis=-1)
+    cos = np.where(speed > 1e-9, np.einsum("ijk,ijk->ij", v, dist.normal) /
+                   np.maximum(speed, 1e-9), 0.0)
+    kinetic = (cfg.csf_gamma + cos) / (cfg.csf_gamma + 1.0)
+    force = -(magnitude * kinetic)[..., None] * dist.normal   # away from the human
+    return np.einsum("ijkn,ijk->n", Jp, force)
+
+
+def dodge_configuration(q: np.ndarray, qd: np.ndarray, x: np.ndarray, x_target: np.ndarray,
+                        J_ee: np.ndarray, geo: RobotGeometry, rows: SafetyRows,
+                        q_lower: np.ndarray, q_upper: np.ndarray,
+                        cfg: ControllerConfig) -> np.ndarray:
+    """q_ev of eq. 4 (rad)."""
+    step = np.asarray(x_target, float) - np.asarray(x, float)
+    norm = np.linalg.norm(step)
+    if norm > cfg.task_step:
+        step *= cfg.task_step / norm
+    Jp = np.linalg.pinv(J_ee, rcond=1e-4)
+    null = np.eye(len(q)) - Jp @ J_ee
+    dq = Jp @ step + null @ (cfg.csf_gain * safety_field_torque(geo, rows, qd, cfg))
+    big = np.max(np.abs(dq))
+    if big > cfg.dodge_step:
+        dq *= cfg.dodge_step / big
+    margin = 1e-3
+    return np.clip(q + dq, q_lower + margin, q_upper - margin)

@@ -1,0 +1,78 @@
+"""Trajectory generation with Ruckig (the open successor of Reflexxes, the paper's TGA).
+
+State to state from the current (q, qdot) to a target at rest, within velocity,
+acceleration (and optionally jerk) limits, recomputed every control step.  The sequence
+handed to the MPC is the mean acceleration of each sample interval,
+``u_i = (v((i+1) Ts) - v(i Ts)) / Ts``, so that the double integrator reproduces the
+trajectory's velocities at the samples exactly.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from ruckig import InputParameter, Result, Ruckig, Trajectory
+
+from toolbox.errors import SolverError
+
+
+class TrajectoryGenerator:
+    """Ruckig state-to-state trajectories for ``n`` joints.
+
+    Parameters
+    ----------
+    v_max, a_max : array (n,)
+        Velocity (rad/s) and acceleration (rad/s^2) limits.
+    j_max : float or array
+        Jerk limit, rad/s^3 (inf for acceleration-limited, piecewise-constant acceleration).
+    """
+
+    def __init__(self, v_max, a_max, j_max=np.inf) -> None:
+        self.n = len(v_max)
+        self.v_max = np.asarray(v_max, float)
+        self.a_max = np.asarray(a_max, float)
+        self.j_max = np.broadcast_to(np.asarray(j_max, float), (self.n,)).copy()
+        self.otg = Ruckig(self.n)
+        self.inp = InputParameter(self.n)
+        self.traj = Trajectory(self.n)
+        self.inp.max_velocity = self.v_max.tolist()
+        self.inp.max_acceleration = self.a_max.tolist()
+        self.inp.max_jerk = self.j_max.tolist()
+
+    def plan(self, q, qd, q_target) -> Trajectory:
+        """Time-optimal trajectory from (q, qd) to q_target at rest."""
+        inp = self.inp
+        inp.current_position = np.asarray(q, float).tolist()
+        # Ruckig rejects a start beyond the velocity limit: clip (the MPC may move faster
+        # than the task's collaborative speed during a hard correction)
+        inp.current_velocity = np.clip(qd, -self.v_max, self.v_max).tolist()
+        inp.current_acceleration = [0.0] * self.n
+        inp.target_position = np.asarray(q_target, float).tolist()
+        inp.target_velocity = [0.0] * self.n
+        inp.target_acceleration = [0.0] * self.n
+        result = self.otg.calculate(inp, self.traj)
+        if int(result) < 0 and result != Result.Working:
+            raise SolverError(f"Ruckig failed ({result}) from q={list(q)} to {list(q_target)}")
+        return self.traj
+
+    def accelerations(self, q, qd, q_target, Ts: float, N: int) -> np.ndarray:
+        """Mean accelerations of the first N sample intervals, (N, n), rad/s^2.
+
+        Starts from the clipped velocity; the first entry also brings a start velocity
+        beyond the limit back to it, as far as a_max allows.
+        """
+        qd = np.asarray(qd, float)
+        traj = self.plan(q, qd, q_target)
+        v = np.array([traj.at_time(min(i * Ts, traj.duration))[1] for i in range(N + 1)])
+        v[0] = qd
+        u = np.diff(v, axis=0) / Ts
+        return np.clip(u, -self.a_max, self.a_max)
+
+    def duration(self, q, qd, q_target) -> float:
+        """Duration of the trajectory, s."""
+        return float(self.plan(q, qd, q_target).duration)
+
+
+def braking(qd, a_max, Ts: float) -> np.ndarray:
+    """Maximal braking: the acceleration that stops each joint fastest, rad/s^2."""
+    qd = np.asarray(qd, float)
+    return -np.sign(qd) * np.minimum(np.asarray(a_max, float), np.abs(qd) / Ts)
