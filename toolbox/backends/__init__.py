@@ -1,1 +1,184 @@
-"""MIQP backends (placeholder module while the registry is written)."""
+"""MIQP backends: a registry of solvers keyed by name, each imported only when used.
+
+>>> from toolbox.backends import solve, available_backends
+>>> sol = solve(miqp, "daqp", time_limit=0.05)            # doctest: +SKIP
+>>> available_backends()                                   # doctest: +SKIP
+['daqp', 'enumeration', 'bonmin', 'gurobi']
+
+Every backend module offers ``is_available() -> (bool, reason)`` and
+``solve(miqp, *, time_limit, warm_start, **options) -> Solution``; this module adds the
+checks common to all (unknown name, missing package, warm-start shape) and measures the
+wall-clock time of the call.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import time
+from dataclasses import dataclass, replace
+from types import ModuleType
+
+import numpy as np
+
+from ..errors import BackendError, BackendNotInstalledError, DimensionError
+from ..miqp import MIQP
+from ..solution import Solution
+
+__all__ = ["BACKENDS", "BackendInfo", "solve", "available_backends", "backend_status"]
+
+
+@dataclass(frozen=True)
+class BackendInfo:
+    """One registered backend.
+
+    Attributes
+    ----------
+    module : str
+        Module implementing it (imported lazily).
+    package : str
+        Importable top-level package it needs.
+    install : str
+        How to install that package.
+    description : str
+        One line on what it is and when to use it.
+    """
+
+    module: str
+    package: str
+    install: str
+    description: str
+
+
+BACKENDS: dict[str, BackendInfo] = {
+    "daqp": BackendInfo(
+        "toolbox.backends.daqp", "daqp", 'pip install "daqp>=0.11"',
+        "DAQP's dual active-set branch and bound; exact and fastest for small MIQPs "
+        "(the real-time default)"),
+    "enumeration": BackendInfo(
+        "toolbox.backends.enumeration", "daqp", 'pip install "daqp>=0.11"',
+        "exact enumeration of admissible mode sequences, one QP each, pruned by valid "
+        "lower bounds; a reference for up to a few thousand sequences"),
+    "bonmin": BackendInfo(
+        "toolbox.backends.bonmin", "casadi", 'pip install "casadi>=3.6"',
+        "CasADi's bonmin (B-BB, NLP branch and bound with Ipopt); general but slow"),
+    "gurobi": BackendInfo(
+        "toolbox.backends.gurobi", "gurobipy", 'pip install "hmpc-toolbox[gurobi]"',
+        "Gurobi through gurobipy (licence needed; the pip licence is size-limited)"),
+}
+
+
+def _installed(info: BackendInfo) -> bool:
+    try:
+        return importlib.util.find_spec(info.package) is not None
+    except (ImportError, ValueError):
+        return False
+
+
+def _module(name: str) -> ModuleType:
+    """The backend module for ``name``, with the errors promised by :func:`solve`."""
+    key = name.lower() if isinstance(name, str) else name
+    if key not in BACKENDS:
+        raise BackendError(f"unknown MIQP backend {name!r}; known backends: "
+                           f"{', '.join(BACKENDS)}")
+    info = BACKENDS[key]
+    if not _installed(info):
+        raise BackendNotInstalledError(
+            f"backend {key!r} needs the package {info.package!r}, which is not installed. "
+            f"Installed backends: {', '.join(available_backends()) or 'none'}. "
+            f"Install it with: {info.install}")
+    try:
+        return importlib.import_module(info.module)
+    except ImportError as exc:
+        raise BackendNotInstalledError(
+            f"backend {key!r} could not be imported ({exc}). Installed backends: "
+            f"{', '.join(available_backends()) or 'none'}. Reinstall with: {info.install}"
+        ) from exc
+
+
+def backend_status() -> dict[str, tuple[bool, str]]:
+    """For every registered backend: whether it is usable now, and why (not).
+
+    Returns
+    -------
+    dict
+        ``name -> (usable, reason)``; e.g. ``("gurobi", (False, "gurobipy is not
+        installed: pip install ..."))``.
+    """
+    out: dict[str, tuple[bool, str]] = {}
+    for name, info in BACKENDS.items():
+        if not _installed(info):
+            out[name] = (False, f"{info.package} is not installed: {info.install}")
+            continue
+        try:
+            out[name] = importlib.import_module(info.module).is_available()
+        except ImportError as exc:
+            out[name] = (False, f"import failed: {exc}")
+    return out
+
+
+def available_backends() -> list[str]:
+    """Names of the backends that are installed and usable right now (licence included)."""
+    return [name for name, (ok, _) in backend_status().items() if ok]
+
+
+def _check_warm_start(miqp: MIQP, warm_start: np.ndarray | None) -> np.ndarray | None:
+    if warm_start is None:
+        return None
+    ws = np.asarray(warm_start, float).reshape(-1)
+    if ws.size != miqp.binary.size:
+        raise DimensionError(
+            f"warm_start must have one value per binary ({miqp.binary.size}, in the order "
+            f"of miqp.binary), got {ws.size}")
+    if not np.all(np.isfinite(ws)):
+        raise DimensionError("warm_start must hold finite 0/1 values")
+    return ws
+
+
+def solve(miqp: MIQP, backend: str = "daqp", *, time_limit: float | None = None,
+          warm_start: np.ndarray | None = None, **options) -> Solution:
+    """Solve an MIQP with the named backend.
+
+    Parameters
+    ----------
+    miqp : MIQP
+        The problem; binaries must have bounds within [0, 1].
+    backend : str
+        A key of :data:`BACKENDS` (``"daqp"``, ``"enumeration"``, ``"bonmin"``,
+        ``"gurobi"``).
+    time_limit : float, optional
+        Wall-clock budget, s.  On expiry the status is ``TIME_LIMIT_FEASIBLE`` (with the
+        best point found) or ``TIME_LIMIT_NO_INCUMBENT``.
+    warm_start : numpy.ndarray, optional
+        Guess of the binary values in the order of ``miqp.binary`` (e.g. the previous
+        step's shifted sequence).  It may be infeasible; backends that cannot use it
+        ignore it.  It never changes the optimum.
+    **options
+        Backend-specific options (see each backend module).
+
+    Returns
+    -------
+    Solution
+        Status, cost of the original MIQP at ``x``, ``x``, modes, ``solve_time_s``
+        (wall clock of the backend call, s), nodes, backend name and message.
+        Infeasibility is a status, not an exception.
+
+    Raises
+    ------
+    BackendError
+        Unknown backend or invalid option.
+    BackendNotInstalledError
+        The backend's package is missing (the message names the pip command).
+    NotBinaryError
+        A binary has bounds outside [0, 1].
+    """
+    module = _module(backend)
+    if time_limit is not None and not (float(time_limit) > 0.0):
+        raise BackendError(f"time_limit must be a positive number of seconds, "
+                           f"got {time_limit!r}")
+    ws = _check_warm_start(miqp, warm_start)
+    miqp.check_binaries()
+    t0 = time.perf_counter()
+    sol = module.solve(miqp, time_limit=time_limit, warm_start=ws, **options)
+    elapsed = time.perf_counter() - t0
+    return replace(sol, solve_time_s=elapsed, backend=module.NAME)

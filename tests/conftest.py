@@ -1,0 +1,55 @@
+"""Shared fixtures: the MIQP backends, skipped with a printed reason when unusable.
+
+* ``backend`` — parametrised over every registered backend; a backend that is not
+  installed (or whose licence refuses to solve) is skipped with the reason;
+* the ``gurobi`` marker — tests that need gurobipy and a working licence;
+* the pytest header lists which backends run and why the others do not.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from toolbox.backends import BACKENDS, backend_status
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line("markers", "gurobi: needs gurobipy and a licence")
+    config.addinivalue_line("markers", "bonmin: needs CasADi's bonmin plugin")
+
+
+def pytest_report_header(config: pytest.Config) -> list[str]:
+    lines = ["MIQP backends:"]
+    for name, (ok, why) in backend_status().items():
+        lines.append(f"  {name:<12} {'available' if ok else 'SKIPPED'}: {why}")
+    return lines
+
+
+def _skip_reason(name: str) -> str | None:
+    ok, why = backend_status()[name]
+    return None if ok else f"backend {name!r} unavailable: {why}"
+
+
+def pytest_collection_modifyitems(config: pytest.Config,
+                                  items: list[pytest.Item]) -> None:
+    for marker in ("gurobi", "bonmin"):
+        reason = _skip_reason(marker)
+        if reason is None:
+            continue
+        for item in items:
+            if marker in item.keywords:
+                item.add_marker(pytest.mark.skip(reason=reason))
+
+
+def _param(name: str):
+    marks = [getattr(pytest.mark, name)] if name in ("gurobi", "bonmin") else []
+    return pytest.param(name, id=name, marks=marks)
+
+
+@pytest.fixture(params=[_param(name) for name in BACKENDS])
+def backend(request: pytest.FixtureRequest) -> str:
+    """Name of one usable MIQP backend (skips the test for an unusable one)."""
+    reason = _skip_reason(request.param)
+    if reason is not None:
+        pytest.skip(reason)
+    return request.param

@@ -1,0 +1,547 @@
+"""Tests of the MIQP backends against hand-derived optima and brute force.
+
+The reference (:func:`reference`) is independent of the backends' code: it loops over
+every 0/1 assignment with :func:`itertools.product`, checks the rows that involve only
+binaries, and solves each continuous QP with a fresh ``daqp.solve`` call (its accuracy
+is itself cross-checked against SciPy's SLSQP on part of the bank).
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import daqp
+import numpy as np
+import pytest
+from scipy.optimize import minimize
+
+import toolbox.backends as backends
+from toolbox.backends import BACKENDS, BackendInfo, available_backends, solve
+from toolbox.errors import (
+    BackendError,
+    BackendNotInstalledError,
+    DimensionError,
+    NotBinaryError,
+)
+from toolbox.miqp import MIQP
+from toolbox.solution import Status
+
+REL = 1e-6
+ABS = 1e-7
+LIMITS = (Status.TIME_LIMIT_FEASIBLE, Status.TIME_LIMIT_NO_INCUMBENT)
+
+
+# --------------------------------------------------------------------------- reference
+def _continuous_qp(q: MIQP, beta: np.ndarray) -> tuple[float, np.ndarray | None]:
+    """Exact cost and point of the QP left with the binaries at ``beta`` (or inf)."""
+    c, b = q.continuous, q.binary
+    A_c, A_b = q.A[:, c], q.A[:, b]
+    only_bin = ~np.any(A_c != 0, axis=1)
+    vals = A_b[only_bin] @ beta
+    if np.any(vals < q.lbA[only_bin] - 1e-9) or np.any(vals > q.ubA[only_bin] + 1e-9):
+        return np.inf, None
+    x = np.zeros(q.n)
+    x[b] = beta
+    if c.size:
+        rows = ~only_bin
+        shift = A_b[rows] @ beta
+        sense = np.zeros(c.size + int(rows.sum()), dtype=np.intc)
+        sense[c.size:][q.lbA[rows] == q.ubA[rows]] = 5
+        xc, _, flag, _ = daqp.solve(
+            np.ascontiguousarray(q.H[np.ix_(c, c)]), q.f[c] + q.H[np.ix_(c, b)] @ beta,
+            np.ascontiguousarray(A_c[rows]),
+            np.clip(np.r_[q.ubx[c], q.ubA[rows] - shift], -1e30, 1e30),
+            np.clip(np.r_[q.lbx[c], q.lbA[rows] - shift], -1e30, 1e30), sense)
+        if flag != 1:
+            assert flag == -1, f"reference QP failed with DAQP exit flag {flag}"
+            return np.inf, None
+        x[c] = xc
+    return q.objective(x), x
+
+
+def reference(q: MIQP) -> tuple[float, np.ndarray | None]:
+    """Brute-force optimum over all 0/1 assignments (``inf`` when infeasible)."""
+    best, arg = np.inf, None
+    lo = np.ceil(q.lbx[q.binary] - 1e-9)
+    hi = np.floor(q.ubx[q.binary] + 1e-9)
+    for beta in itertools.product((0.0, 1.0), repeat=q.binary.size):
+        beta = np.array(beta)
+        if np.any(beta < lo) or np.any(beta > hi):
+            continue
+        cost, x = _continuous_qp(q, beta)
+        if cost < best:
+            best, arg = cost, x
+    return best, arg
+
+
+def slsqp_cost(q: MIQP, beta: np.ndarray) -> float:
+    """The same continuous QP solved by SciPy's SLSQP (an independent check)."""
+    c, b = q.continuous, q.binary
+
+    def full(xc):
+        x = np.zeros(q.n)
+        x[c], x[b] = xc, beta
+        return x
+
+    cons = []
+    for r in range(q.m):
+        if q.lbA[r] == q.ubA[r]:
+            cons.append({"type": "eq", "fun": lambda xc, r=r: q.A[r] @ full(xc) - q.lbA[r]})
+            continue
+        if np.isfinite(q.ubA[r]):
+            cons.append({"type": "ineq", "fun": lambda xc, r=r: q.ubA[r] - q.A[r] @ full(xc)})
+        if np.isfinite(q.lbA[r]):
+            cons.append({"type": "ineq", "fun": lambda xc, r=r: q.A[r] @ full(xc) - q.lbA[r]})
+    res = minimize(lambda xc: q.objective(full(xc)), np.zeros(c.size),
+                   jac=lambda xc: (q.H @ full(xc) + q.f)[c], method="SLSQP",
+                   bounds=list(zip(q.lbx[c], q.ubx[c], strict=True)), constraints=cons,
+                   options={"ftol": 1e-13, "maxiter": 500})
+    return float(res.fun) if res.success else np.inf
+
+
+# --------------------------------------------------------------------------- problems
+def two_variable(bonus: float = 2.0) -> MIQP:
+    """min (x - 3)^2 + bonus*d  s.t.  x <= 1 + 4 d.
+
+    d = 0: x = 1, cost 4;  d = 1: x = 3, cost ``bonus``.
+    """
+    return MIQP(H=np.diag([2.0, 0.0]), f=np.array([-6.0, bonus]), c=9.0,
+                A=np.array([[1.0, -4.0]]), lbA=np.array([-np.inf]), ubA=np.array([1.0]),
+                lbx=np.array([-10.0, 0.0]), ubx=np.array([10.0, 1.0]), binary=np.array([1]))
+
+
+def knapsack() -> MIQP:
+    """max 10 a + 13 b + 7 c + 8 d  s.t.  3a + 4b + 2c + 3d <= 7: optimum {a, b}, 23."""
+    return MIQP(H=np.zeros((4, 4)), f=-np.array([10.0, 13.0, 7.0, 8.0]),
+                A=np.array([[3.0, 4.0, 2.0, 3.0]]), lbA=np.array([-np.inf]),
+                ubA=np.array([7.0]), lbx=np.zeros(4), ubx=np.ones(4), binary=np.arange(4))
+
+
+def split(reward: float) -> MIQP:
+    """min x1^2 + x2^2 - reward*d  s.t.  x1 + x2 = 1 + d.
+
+    d = 0: x = (1/2, 1/2), cost 1/2;  d = 1: x = (1, 1), cost 2 - reward.
+    """
+    return MIQP(H=2 * np.eye(3) * np.array([1, 1, 0]), f=np.array([0.0, 0.0, -reward]),
+                A=np.array([[1.0, 1.0, -1.0]]), lbA=np.array([1.0]), ubA=np.array([1.0]),
+                lbx=np.array([-5.0, -5.0, 0.0]), ubx=np.array([5.0, 5.0, 1.0]),
+                binary=np.array([2]))
+
+
+# (problem, optimal cost, optimal binaries)
+KNOWN = {
+    "two_variable_on": (two_variable(2.0), 2.0, [1]),
+    "two_variable_off": (two_variable(5.0), 4.0, [0]),
+    "knapsack": (knapsack(), -23.0, [1, 1, 0, 0]),
+    "split_off": (split(0.9), 0.5, [0]),
+    "split_on": (split(1.6), 0.4, [1]),
+}
+
+
+def random_miqp(rng: np.random.Generator, *, infeasible: bool = False) -> MIQP:
+    """A small MIQP: 2-3 stages of two binaries (at most one on per stage), 3-6
+    continuous variables in [-3, 3], one or two equality rows, a few inequality rows
+    coupling binaries and continuous variables; H = G G' of random rank (singular on
+    the binaries and, sometimes, on continuous directions)."""
+    stages = int(rng.integers(2, 4))
+    nb, nc = 2 * stages, int(rng.integers(3, 7))
+    n = nb + nc
+    G = rng.normal(size=(n, int(rng.integers(max(2, nc - 1), n + 1))))
+    G[:nb] *= rng.random() < 0.5              # often no curvature on the binaries
+    H = G @ G.T / n
+    f = rng.normal(size=n) * 2
+    rows, lo, hi = [], [], []
+    for s in range(stages):                   # d1 + d2 <= 1
+        e = np.zeros(n)
+        e[2 * s: 2 * s + 2] = 1.0
+        rows.append(e), lo.append(-np.inf), hi.append(1.0)
+    for _ in range(int(rng.integers(1, 3))):  # equalities on continuous + binaries
+        e = np.zeros(n)
+        e[nb:] = rng.normal(size=nc)
+        e[:nb] = rng.normal(size=nb) * (rng.random(nb) < 0.5)
+        rows.append(e)
+        rhs = float(rng.normal()) * 0.5
+        lo.append(rhs), hi.append(rhs)
+    for _ in range(int(rng.integers(2, 5))):  # inequalities
+        e = rng.normal(size=n)
+        width = 0.2 if infeasible else 1.0 + rng.random()
+        center = rng.normal() * (3.0 if infeasible else 0.5)
+        rows.append(e), lo.append(center - width), hi.append(center + width)
+    if rng.random() < 0.3:                    # at least one mode on somewhere
+        e = np.zeros(n)
+        e[:nb] = 1.0
+        rows.append(e), lo.append(1.0), hi.append(np.inf)
+    lbx = np.r_[np.zeros(nb), -3.0 * np.ones(nc)]
+    ubx = np.r_[np.ones(nb), 3.0 * np.ones(nc)]
+    return MIQP(H=0.5 * (H + H.T), f=f, c=float(rng.normal()), A=np.array(rows),
+                lbA=np.array(lo), ubA=np.array(hi), lbx=lbx, ubx=ubx, binary=np.arange(nb),
+                binary_stage=np.repeat(np.arange(stages), 2), binary_names=("d1", "d2"))
+
+
+def _bank(count: int, *, infeasible: bool, seed: int) -> list[tuple[MIQP, float]]:
+    rng = np.random.default_rng(seed)
+    out = []
+    while len(out) < count:
+        q = random_miqp(rng, infeasible=infeasible)
+        cost, _ = reference(q)
+        if np.isfinite(cost) != infeasible:
+            out.append((q, cost))
+    return out
+
+
+FEASIBLE = _bank(60, infeasible=False, seed=1)
+INFEASIBLE = _bank(12, infeasible=True, seed=2)
+
+
+def stage_mpc(rng: np.random.Generator, horizon: int = 5, joints: int = 4) -> MIQP:
+    """A condensed hybrid-MPC step shaped like the manipulator's: per stage (d1, d2)
+    with d1 + d2 <= 1 and the hard input z with big-M rows |z| <= M d2 (3^5 = 243
+    sequences, 20 continuous variables), tracking cost and clearance rows."""
+    per = 2 + joints
+    n, ts, big_m = per * horizon, 0.05, 0.5
+    u_nom, u_dodge = rng.uniform(-3, 3, (2, horizon, joints))
+    Q = np.zeros((horizon, joints, n))
+    r = np.zeros((horizon, joints))
+    q0, v0 = rng.uniform(-1, 1, joints), rng.uniform(-0.5, 0.5, joints)
+    qf = q0 + rng.uniform(-0.5, 0.5, joints)
+    for k in range(horizon):
+        r[k] = q0 + (k + 1) * ts * v0
+        for i in range(k + 1):
+            w = (k + 1 - i - 0.5) * ts**2
+            r[k] += w * u_nom[i]
+            Q[k, :, per * i] += w * (u_dodge[i] - u_nom[i])
+            Q[k, :, per * i + 1] -= w * u_nom[i]
+            Q[k, :, per * i + 2: per * (i + 1)] += w / ts * np.eye(joints)
+    H = sum(4 * Q[k].T @ Q[k] for k in range(horizon))
+    f = sum(4 * Q[k].T @ (r[k] - qf) for k in range(horizon))
+    f[0::per] += 1.0
+    f[1::per] += 1.5
+    for k in range(horizon):
+        z = slice(per * k + 2, per * (k + 1))
+        H[z, z] += 2e-3 / ts**2 * np.eye(joints)
+    rows, hi = [], []
+    for k in range(horizon):
+        e = np.zeros(n)
+        e[per * k: per * k + 2] = 1.0
+        rows.append(e), hi.append(1.0)
+        for j in range(joints):
+            for sgn in (1.0, -1.0):
+                e = np.zeros(n)
+                e[per * k + 2 + j], e[per * k + 1] = sgn, -big_m
+                rows.append(e), hi.append(0.0)
+    for _ in range(3):
+        nrm = rng.normal(size=joints)
+        nrm /= np.linalg.norm(nrm)
+        for k in range(horizon):
+            rows.append(nrm @ Q[k]), hi.append(rng.uniform(0, 0.05) - nrm @ (r[k] - q0))
+    ubx = np.tile(np.r_[1.0, 1.0, big_m * np.ones(joints)], horizon)
+    lbx = np.tile(np.r_[0.0, 0.0, -big_m * np.ones(joints)], horizon)
+    binary = np.array([per * k + j for k in range(horizon) for j in range(2)])
+    return MIQP(H=0.5 * (H + H.T), f=f, A=np.array(rows), lbA=np.full(len(hi), -np.inf),
+                ubA=np.array(hi), lbx=lbx, ubx=ubx, binary=binary,
+                binary_stage=np.repeat(np.arange(horizon), 2))
+
+
+def ten_free_binaries(seed: int = 3) -> MIQP:
+    """Ten binaries without stages (2^10 assignments), four continuous variables."""
+    rng = np.random.default_rng(seed)
+    n = 14
+    G = rng.normal(size=(n, n))
+    A = rng.normal(size=(5, n))
+    return MIQP(H=G @ G.T / n, f=rng.normal(size=n) * 3, A=A, lbA=-2 * np.ones(5),
+                ubA=2 * np.ones(5), lbx=np.r_[np.zeros(10), -3 * np.ones(4)],
+                ubx=np.r_[np.ones(10), 3 * np.ones(4)], binary=np.arange(10))
+
+
+def big_random(seed: int, nb: int = 40, nc: int = 10, m: int = 12) -> MIQP:
+    """A problem far too big to finish within microseconds (2^40 assignments)."""
+    rng = np.random.default_rng(seed)
+    n = nb + nc
+    G = rng.normal(size=(n, n))
+    return MIQP(H=G @ G.T / n, f=rng.normal(size=n) * 3, A=rng.normal(size=(m, n)),
+                lbA=-2 * np.ones(m), ubA=2 * np.ones(m),
+                lbx=np.r_[np.zeros(nb), -3 * np.ones(nc)],
+                ubx=np.r_[np.ones(nb), 3 * np.ones(nc)], binary=np.arange(nb))
+
+
+def assert_solution(q: MIQP, sol, cost: float) -> None:
+    assert sol.status is Status.OPTIMAL, sol.message
+    assert sol.cost == pytest.approx(cost, rel=REL, abs=ABS)
+    assert sol.cost == pytest.approx(q.objective(sol.x), rel=1e-12, abs=1e-12)
+    assert q.violation(sol.x) <= 1e-6
+    assert np.array_equal(sol.modes, q.modes(sol.x))
+
+
+# --------------------------------------------------------------------------- tests
+def test_reference_matches_slsqp():
+    """The brute-force reference agrees with an independent QP solver."""
+    checked = 0
+    for q, cost in FEASIBLE[:12]:
+        _, x = reference(q)
+        assert slsqp_cost(q, x[q.binary]) == pytest.approx(cost, rel=1e-5, abs=1e-6)
+        checked += 1
+    assert checked == 12
+
+
+@pytest.mark.parametrize("name", list(KNOWN))
+def test_known_optima(backend, name):
+    q, cost, binaries = KNOWN[name]
+    assert reference(q)[0] == pytest.approx(cost, rel=1e-9, abs=1e-9)
+    sol = solve(q, backend)
+    assert_solution(q, sol, cost)
+    assert np.array_equal(np.rint(sol.x[q.binary]), binaries)
+    assert sol.backend == backend
+    assert sol.solve_time_s >= 0.0
+
+
+def test_random_bank_matches_brute_force(backend):
+    for i, (q, cost) in enumerate(FEASIBLE):
+        sol = solve(q, backend)
+        assert sol.status is Status.OPTIMAL, f"problem {i}: {sol.message}"
+        assert sol.cost == pytest.approx(cost, rel=REL, abs=ABS), f"problem {i}"
+        assert q.violation(sol.x) <= 1e-6, f"problem {i}"
+        assert sol.modes.shape == (q.binary.size // 2, 2)
+
+
+def test_random_infeasible_reported(backend):
+    for i, (q, _) in enumerate(INFEASIBLE):
+        sol = solve(q, backend)
+        assert sol.status is Status.INFEASIBLE, f"problem {i}: {sol.status} {sol.message}"
+        assert not sol.ok and sol.x.size == 0 and sol.cost == np.inf
+
+
+def test_logic_infeasible(backend):
+    q = knapsack()
+    q = MIQP(H=q.H, f=q.f, A=np.ones((1, 4)), lbA=np.array([5.0]), ubA=np.array([np.inf]),
+             lbx=q.lbx, ubx=q.ubx, binary=q.binary)
+    assert solve(q, backend).status is Status.INFEASIBLE
+
+
+def test_empty_box_infeasible(backend):
+    q = two_variable()
+    q = q.with_bounds(np.array([2.0, 0.0]), np.array([1.0, 1.0]))
+    sol = solve(q, backend)
+    assert sol.status is Status.INFEASIBLE
+    assert "empty box" in sol.message
+
+
+def test_fixed_binaries_are_fine(backend):
+    q, _, _ = KNOWN["two_variable_on"]
+    for value, cost in ((0.0, 4.0), (1.0, 2.0)):
+        fixed = q.with_bounds(np.array([-10.0, value]), np.array([10.0, value]))
+        assert_solution(fixed, solve(fixed, backend), cost)
+
+
+def test_pure_qp_and_no_rows(backend):
+    q = MIQP(H=np.diag([2.0, 4.0]), f=np.array([-2.0, 4.0]), A=np.zeros((0, 2)),
+             lbA=np.zeros(0), ubA=np.zeros(0), lbx=-np.ones(2), ubx=np.ones(2),
+             binary=np.zeros(0, int))
+    assert_solution(q, solve(q, backend), -3.0)   # x = (1, -1)
+
+
+def test_warm_start_does_not_change_optimum(backend):
+    rng = np.random.default_rng(7)
+    for q, cost in FEASIBLE[:10]:
+        _, x = reference(q)
+        guesses = [x[q.binary], 1.0 - x[q.binary], np.ones(q.binary.size),
+                   rng.integers(0, 2, q.binary.size)]
+        for guess in guesses:                      # optimal, flipped, infeasible, random
+            sol = solve(q, backend, warm_start=guess)
+            assert sol.status is Status.OPTIMAL, sol.message
+            assert sol.cost == pytest.approx(cost, rel=REL, abs=ABS)
+
+
+def test_not_binary_error(backend):
+    q = two_variable()
+    bad = q.with_bounds(np.array([-10.0, 0.0]), np.array([10.0, 2.0]))
+    with pytest.raises(NotBinaryError, match=r"\[0.0, 2.0\]"):
+        solve(bad, backend)
+
+
+def test_backend_modules_check_binaries_themselves():
+    from toolbox.backends import daqp as daqp_backend
+    from toolbox.backends import enumeration
+
+    bad = two_variable().with_bounds(np.array([-10.0, 0.0]), np.array([10.0, 2.0]))
+    for module in (daqp_backend, enumeration):
+        with pytest.raises(NotBinaryError):
+            module.solve(bad)
+
+
+def test_unknown_backend_names_known_ones():
+    with pytest.raises(BackendError, match="known backends: daqp, enumeration") as err:
+        solve(two_variable(), "cplex")
+    assert "cplex" in str(err.value)
+
+
+def test_not_installed_backend_message(monkeypatch):
+    monkeypatch.setitem(BACKENDS, "fake", BackendInfo(
+        "toolbox.backends.fake", "no_such_package_for_tests", 'pip install "hmpc-toolbox[fake]"',
+        "a backend whose package is missing"))
+    with pytest.raises(BackendNotInstalledError) as err:
+        solve(two_variable(), "fake")
+    msg = str(err.value)
+    assert "no_such_package_for_tests" in msg
+    assert 'pip install "hmpc-toolbox[fake]"' in msg
+    assert "Installed backends: daqp, enumeration" in msg
+    assert isinstance(err.value, ImportError)
+    assert "fake" not in available_backends()
+
+
+def test_missing_gurobipy_names_the_extra(monkeypatch):
+    info = BACKENDS["gurobi"]
+    monkeypatch.setitem(BACKENDS, "gurobi", BackendInfo(
+        info.module, "gurobipy_missing_for_tests", info.install, info.description))
+    with pytest.raises(BackendNotInstalledError, match=r'pip install "hmpc-toolbox\[gurobi\]"'):
+        solve(two_variable(), "gurobi")
+    assert "gurobi" not in available_backends()
+
+
+def test_available_backends_and_registry():
+    names = available_backends()
+    assert {"daqp", "enumeration"} <= set(names)
+    assert set(names) <= set(BACKENDS)
+    for info in BACKENDS.values():
+        assert info.description and info.install.startswith("pip install")
+    status = backends.backend_status()
+    assert all(isinstance(why, str) and why for _, why in status.values())
+
+
+def test_bad_arguments():
+    q = two_variable()
+    with pytest.raises(DimensionError, match="one value per binary"):
+        solve(q, "daqp", warm_start=np.zeros(3))
+    with pytest.raises(BackendError, match="time_limit"):
+        solve(q, "daqp", time_limit=0.0)
+    with pytest.raises(BackendError, match="eps_prox"):
+        solve(q, "daqp", eps_prox=1e-6)
+    with pytest.raises(BackendError, match="unknown option"):
+        solve(q, "daqp", not_a_setting=1)
+    with pytest.raises(BackendError, match="max_assignments"):
+        solve(ten_free_binaries(), "enumeration", max_assignments=100)
+
+
+@pytest.mark.bonmin
+def test_bonmin_refuses_other_algorithms():
+    with pytest.raises(BackendError, match="B-BB"):
+        solve(two_variable(), "bonmin", algorithm="B-QG")
+
+
+def test_stage_mpc_243_sequences():
+    """The manipulator-shaped step: daqp and enumeration agree with brute force, and
+    enumeration solves far fewer than the 243 QPs thanks to its lower bounds."""
+    rng = np.random.default_rng(11)
+    from toolbox.backends._assignments import admissible_assignments
+
+    for _ in range(3):
+        q = stage_mpc(rng)
+        lo, hi = np.zeros(10), np.ones(10)
+        assert admissible_assignments(q, lo, hi, 10**6).shape == (243, 10)
+        cost, _ = reference(q)
+        enum = solve(q, "enumeration")
+        assert_solution(q, enum, cost)
+        assert enum.nodes < 243
+        full = solve(q, "enumeration", prune=False)
+        assert full.nodes == 243
+        assert full.cost == pytest.approx(cost, rel=REL, abs=ABS)
+        assert_solution(q, solve(q, "daqp"), cost)
+        shifted = np.r_[np.rint(enum.x[q.binary])[2:], 0.0, 0.0]   # previous step's plan
+        assert solve(q, "enumeration", warm_start=shifted).cost == pytest.approx(
+            cost, rel=REL, abs=ABS)
+
+
+def test_enumeration_1024_assignments():
+    q = ten_free_binaries()
+    cost, _ = reference(q)
+    sol = solve(q, "enumeration")
+    assert_solution(q, sol, cost)
+    assert 1 <= sol.nodes <= 1024
+    assert_solution(q, solve(q, "daqp"), cost)
+
+
+def test_daqp_singular_continuous_hessian_is_exact():
+    """z-like columns with no curvature (only through big-M rows) stay exact."""
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        q = random_miqp(rng)
+        H = q.H.copy()
+        j = q.continuous[0]
+        H[j, :] = 0.0
+        H[:, j] = 0.0
+        q = MIQP(H=H, f=q.f, c=q.c, A=q.A, lbA=q.lbA, ubA=q.ubA, lbx=q.lbx, ubx=q.ubx,
+                 binary=q.binary, binary_stage=q.binary_stage)
+        cost, _ = reference(q)
+        sol = solve(q, "daqp")
+        if np.isfinite(cost):
+            assert_solution(q, sol, cost)
+        else:
+            assert sol.status is Status.INFEASIBLE
+
+
+@pytest.mark.parametrize("limit", [1e-9, 1e-4])
+def test_daqp_time_limit_never_a_wrong_optimal(limit):
+    for seed in range(3):
+        q = big_random(seed, nb=26)
+        best = solve(q, "daqp")
+        assert best.status is Status.OPTIMAL
+        sol = solve(q, "daqp", time_limit=limit)
+        assert sol.status in (*LIMITS, Status.OPTIMAL)
+        if sol.status is Status.OPTIMAL:
+            assert sol.cost == pytest.approx(best.cost, rel=REL, abs=ABS)
+        elif sol.status is Status.TIME_LIMIT_FEASIBLE:
+            assert q.violation(sol.x) <= 1e-6
+            assert sol.cost >= best.cost - 1e-6 * abs(best.cost)
+        else:
+            assert sol.x.size == 0 and sol.cost == np.inf
+
+
+def test_daqp_time_limit_on_a_huge_problem():
+    sol = solve(big_random(0, nb=40), "daqp", time_limit=1e-9)
+    assert sol.status is Status.TIME_LIMIT_NO_INCUMBENT
+
+
+def test_time_limit_keeps_the_warm_start_incumbent():
+    q = ten_free_binaries()
+    cost, x = reference(q)
+    for name in ("daqp", "enumeration"):
+        sol = solve(q, name, time_limit=1e-9, warm_start=x[q.binary])
+        assert sol.status is Status.TIME_LIMIT_FEASIBLE, (name, sol.message)
+        assert sol.cost == pytest.approx(cost, rel=REL, abs=ABS)
+        assert q.violation(sol.x) <= 1e-6
+
+
+def test_enumeration_time_limit():
+    q = ten_free_binaries()
+    sol = solve(q, "enumeration", time_limit=1e-9, prune=False)
+    assert sol.status is Status.TIME_LIMIT_NO_INCUMBENT
+    assert sol.nodes == 0
+
+
+def test_enumeration_mixed_stage_and_unstaged_binaries():
+    """Binaries of stage -1 are groups of their own; logic rows across groups still
+    filter the product."""
+    for q, cost in FEASIBLE[:10]:
+        stage = q.binary_stage.copy()
+        stage[2:4] = -1                      # stage 1's binaries lose their stage
+        mixed = MIQP(H=q.H, f=q.f, c=q.c, A=q.A, lbA=q.lbA, ubA=q.ubA, lbx=q.lbx,
+                     ubx=q.ubx, binary=q.binary, binary_stage=stage)
+        assert_solution(mixed, solve(mixed, "enumeration"), cost)
+
+
+def test_daqp_iteration_limit_is_a_limit_status():
+    q = ten_free_binaries()
+    cost, _ = reference(q)
+    for it in (1, 5, 20, 1000):
+        sol = solve(q, "daqp", iter_limit=it)
+        assert sol.status in (*LIMITS, Status.OPTIMAL), sol.message
+        if sol.status is Status.OPTIMAL:
+            assert sol.cost == pytest.approx(cost, rel=REL, abs=ABS)
+        if sol.status is Status.TIME_LIMIT_NO_INCUMBENT:
+            assert "iter_limit" in sol.message
+
+
+def test_backends_print_nothing(backend, capfd):
+    q, cost, _ = KNOWN["knapsack"]
+    assert_solution(q, solve(q, backend), cost)
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""

@@ -1,0 +1,274 @@
+"""DAQP backend: the branch and bound of the standalone ``daqp`` package (0.11+).
+
+Binaries are simple bounds with DAQP's binary flag (sense 16, bounds exactly [0, 1]);
+equality rows get sense 5.  DAQP needs a strictly convex Hessian, so :func:`convexify`
+builds one that keeps the answer exact:
+
+* on a binary, ``eps/2 (x^2 - x)`` is zero at 0 and 1: adding it changes no integer
+  point's cost (and only loosens the relaxation by ``eps/8``);
+* on continuous directions with no curvature (e.g. ``z = d*f`` columns), a small
+  proximal term ``eps_j/2 (x_j - m_j)^2`` centred in the box is added, with
+  ``eps_j = 1e-7 * scale / width_j^2``; it can bias the choice of binaries by at most
+  ``sum eps_j width_j^2 / 8`` (reported in the message when not negligible).
+
+After the search, the continuous part is re-solved exactly with the original Hessian
+for the binary pattern found (:class:`~toolbox.backends._qp.FixedBinaryQP`), and the
+cost of the original MIQP is reported.  ``eps_prox > 0`` silently turns DAQP's branch
+and bound off, so it is refused.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib.metadata
+
+import daqp
+import numpy as np
+
+from ..errors import BackendError
+from ..miqp import MIQP
+from ..solution import Solution, Status
+from . import _qp
+from ._qp import Deadline, FixedBinaryQP, make_solution
+
+NAME = "daqp"
+#: Curvature added on binaries, relative to the largest diagonal entry of H.
+BINARY_EPS = 1e-6
+#: Proximal weight on continuous zero-curvature columns, relative, times 1/width^2.
+CONTINUOUS_EPS = 1e-7
+#: Eigenvalues below this (relative) count as zero curvature.
+CURVATURE_TOL = 1e-9
+
+
+def is_available() -> tuple[bool, str]:
+    """Whether the ``daqp`` package offers the API used here, and why not."""
+    if not hasattr(daqp, "Model"):
+        return False, "the installed daqp has no daqp.Model; install daqp>=0.11"
+    try:
+        version = importlib.metadata.version("daqp")
+    except importlib.metadata.PackageNotFoundError:
+        version = "(version unknown)"
+    return True, f"daqp {version}"
+
+
+@functools.lru_cache(maxsize=1)
+def _setting_names() -> frozenset[str]:
+    return frozenset(daqp.Model().settings)
+
+
+def daqp_settings(options: dict) -> dict:
+    """Validate DAQP settings passed as ``**options``.
+
+    Raises
+    ------
+    BackendError
+        For unknown keys, or ``eps_prox > 0`` (which turns branch and bound off).
+    """
+    if not options:
+        return {}
+    known = _setting_names()
+    unknown = sorted(set(options) - known)
+    if unknown:
+        raise BackendError(f"daqp backend: unknown option(s) {unknown}; "
+                           f"DAQP settings are {sorted(known)}")
+    if float(options.get("eps_prox", 0.0)) > 0.0:
+        raise BackendError("daqp backend: eps_prox > 0 turns DAQP's branch and bound off "
+                           "(binaries would be relaxed); leave eps_prox at its default")
+    return dict(options)
+
+
+def convexify(miqp: MIQP, free: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """A strictly convex Hessian and gradient with the same integer-point costs.
+
+    Parameters
+    ----------
+    miqp : MIQP
+        The problem.
+    free : numpy.ndarray of int
+        Indices (into the variables) of the binaries that are branched on.
+
+    Returns
+    -------
+    H, f : numpy.ndarray
+        Regularised cost ``0.5 x'Hx + f'x``.
+    bias : float
+        Upper bound on how much the continuous regularisation can raise the cost of any
+        feasible point (``inf`` if a regularised column is unbounded); 0 when only
+        binaries needed curvature.
+    """
+    H, f = miqp.H.copy(), miqp.f.copy()
+    scale = max(1.0, float(np.abs(np.diag(H)).max(initial=0.0)))
+    eps_b = BINARY_EPS * scale
+    H[free, free] += eps_b
+    f[free] -= 0.5 * eps_b
+    try:                                  # fast path: already strictly convex
+        np.linalg.cholesky(H - CURVATURE_TOL * scale * np.eye(miqp.n))
+        return H, f, 0.0
+    except np.linalg.LinAlgError:
+        pass
+    w, V = np.linalg.eigh(H)
+    flat = w < CURVATURE_TOL * scale
+    if not np.any(flat):
+        return H, f, 0.0
+    weight = np.sum(V[:, flat] ** 2, axis=1)
+    cont = np.zeros(miqp.n, bool)
+    cont[miqp.continuous] = True
+    cols = np.flatnonzero(cont & (weight > 1e-8))
+    if cols.size == 0:
+        cols = miqp.continuous
+    bias = 0.0
+    for j in cols:
+        lb, ub = float(miqp.lbx[j]), float(miqp.ubx[j])
+        eps = CONTINUOUS_EPS * scale
+        if lb == ub:                      # a fixed column: the term is the constant 0
+            centre = lb
+        elif np.isfinite(lb) and np.isfinite(ub):
+            width, centre = ub - lb, 0.5 * (lb + ub)
+            eps /= max(width**2, 1e-6)
+            bias += eps * width**2 / 8.0
+        else:                             # half-open or free: no bound on the bias
+            centre = lb if np.isfinite(lb) else (ub if np.isfinite(ub) else 0.0)
+            bias = np.inf
+        H[j, j] += eps
+        f[j] -= eps * centre
+    if np.linalg.eigvalsh(H).min() < CURVATURE_TOL * scale:
+        # Curvature still missing in directions mixing many columns: use every column.
+        rest = np.setdiff1d(miqp.continuous, cols)
+        H[rest, rest] += CONTINUOUS_EPS * scale
+        bias = np.inf if rest.size else bias
+    return H, f, bias
+
+
+def _limit_status(incumbent: _qp.QPResult | None) -> Status:
+    return Status.TIME_LIMIT_FEASIBLE if incumbent is not None else \
+        Status.TIME_LIMIT_NO_INCUMBENT
+
+
+def solve(miqp: MIQP, *, time_limit: float | None = None,
+          warm_start: np.ndarray | None = None, **options) -> Solution:
+    """Solve ``miqp`` with DAQP's branch and bound.
+
+    Parameters
+    ----------
+    miqp : MIQP
+        The problem (H positive semidefinite).
+    time_limit : float, optional
+        Wall-clock budget, s (DAQP's ``time_limit`` setting).
+    warm_start : numpy.ndarray, optional
+        Guess of the binaries (order of ``miqp.binary``); if its continuous QP is
+        feasible, it is handed to DAQP as the first incumbent.
+    **options
+        DAQP settings, e.g. ``iter_limit`` (per node QP), ``primal_tol``,
+        ``rel_subopt`` / ``abs_subopt`` (accepted suboptimality of the search).
+
+    Returns
+    -------
+    Solution
+        ``nodes`` is DAQP's count of explored nodes.
+    """
+    settings = daqp_settings(options)
+    deadline = Deadline(time_limit)
+    lo, hi = _qp.binary_bounds(miqp)
+    why = _qp.trivial_infeasibility(miqp, lo, hi)
+    if why:
+        return make_solution(miqp, Status.INFEASIBLE, backend=NAME, message=why)
+    qp_settings = {k: v for k, v in settings.items() if k != "time_limit"}
+    free = miqp.binary[lo < hi]
+    # The exact continuous QP is only needed for a warm start, for polishing and when
+    # every binary is fixed: build it lazily (it costs a DAQP setup).
+    qp = FixedBinaryQP(miqp, qp_settings) if warm_start is not None or free.size == 0 \
+        else None
+    incumbent = None if qp is None else _qp.evaluate_guess(qp, warm_start, lo, hi)
+    if free.size == 0:
+        res = qp.solve(lo)
+        return _from_qp(miqp, res, nodes=1, message=_qp.daqp_exit_text(res.exitflag))
+    if deadline.expired():
+        return make_solution(miqp, _limit_status(incumbent),
+                             None if incumbent is None else incumbent.x, backend=NAME,
+                             message="time limit reached before branch and bound")
+
+    H, f, bias = convexify(miqp, free)
+    keep = ~_qp.zero_rows(miqp)
+    A = np.ascontiguousarray(miqp.A[keep])
+    lbx, ubx = miqp.lbx.copy(), miqp.ubx.copy()
+    lbx[miqp.binary], ubx[miqp.binary] = lo, hi
+    lbA, ubA = miqp.lbA[keep], miqp.ubA[keep]
+    sense = np.zeros(miqp.n + A.shape[0], dtype=np.intc)
+    sense[: miqp.n][lbx == ubx] = _qp.SENSE_EQUALITY
+    sense[free] = _qp.SENSE_BINARY
+    sense[miqp.n:][lbA == ubA] = _qp.SENSE_EQUALITY
+    if time_limit is not None:
+        settings["time_limit"] = max(deadline.remaining(), 1e-9)
+
+    model = daqp.Model()
+    if settings:
+        model.settings = settings
+    flag, _ = model.setup(np.ascontiguousarray(H), f, A,
+                          _qp.to_daqp_bounds(np.concatenate([ubx, ubA])),
+                          _qp.to_daqp_bounds(np.concatenate([lbx, lbA])), sense,
+                          primal_start=None if incumbent is None else incumbent.x)
+    if flag < 0:
+        return make_solution(miqp, Status.SOLVER_ERROR, backend=NAME,
+                             message=f"DAQP setup failed: {_qp.daqp_exit_text(flag)}")
+    x, _, exitflag, info = model.solve()
+    nodes = int(info.get("nodes", 0))
+    text = _qp.daqp_exit_text(exitflag)
+
+    if exitflag in (_qp.EXIT_OPTIMAL, _qp.EXIT_SOFT_OPTIMAL, _qp.EXIT_OPTIMAL_INEXACT,
+                    _qp.EXIT_FEASIBLE):
+        leaf = None
+        if exitflag == _qp.EXIT_OPTIMAL and bias == 0.0:
+            # Only the binaries were regularised, by a term that is constant once they
+            # are fixed: the leaf's x already solves its pattern's QP exactly.
+            leaf = _exact_leaf(miqp, x, lo, hi)
+        if leaf is None or not leaf.ok:
+            qp = qp or FixedBinaryQP(miqp, qp_settings)
+            leaf = _qp.polish(qp, x, lo, hi)
+        found = _qp.best_of(leaf, incumbent)
+        if found is None:
+            return make_solution(miqp, Status.SOLVER_ERROR, nodes=nodes, backend=NAME,
+                                 message=f"{text}, but its binary pattern has no feasible "
+                                 "continuous point; tighten primal_tol")
+        status = Status.TIME_LIMIT_FEASIBLE if exitflag == _qp.EXIT_FEASIBLE else \
+            Status.OPTIMAL
+        if status is Status.OPTIMAL and bias > 1e-9 * max(1.0, abs(found.cost)):
+            text += (f"; zero-curvature continuous columns were regularised, the cost may "
+                     f"exceed the optimum by up to {bias:.3g}")
+        return make_solution(miqp, status, found.x, nodes=nodes, backend=NAME, message=text)
+    if exitflag == _qp.EXIT_INFEASIBLE:
+        if incumbent is not None:
+            return make_solution(miqp, Status.SOLVER_ERROR, nodes=nodes, backend=NAME,
+                                 message="DAQP reported infeasible although the warm start "
+                                 "is feasible; loosen primal_tol or use 'enumeration'")
+        return make_solution(miqp, Status.INFEASIBLE, nodes=nodes, backend=NAME, message=text)
+    if exitflag in (_qp.EXIT_TIMELIMIT, _qp.EXIT_ITERLIMIT):
+        hint = "" if exitflag == _qp.EXIT_TIMELIMIT else "; raise iter_limit"
+        return make_solution(miqp, _limit_status(incumbent),
+                             None if incumbent is None else incumbent.x, nodes=nodes,
+                             backend=NAME, message=text + hint)
+    hints = {
+        _qp.EXIT_UNBOUNDED: "; give the continuous variables finite bounds",
+        _qp.EXIT_NONCONVEX: "; H must be positive semidefinite",
+        _qp.EXIT_OVERDETERMINED_INITIAL: "; remove linearly dependent equality rows",
+        _qp.EXIT_CYCLE: "; try backend 'enumeration' or 'gurobi'",
+    }
+    return make_solution(miqp, Status.SOLVER_ERROR, nodes=nodes, backend=NAME,
+                         message=text + hints.get(exitflag, ""))
+
+
+def _exact_leaf(miqp: MIQP, x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> _qp.QPResult:
+    """The branch-and-bound leaf ``x`` with its binaries snapped to exactly 0/1."""
+    x = np.asarray(x, float).copy()
+    x[miqp.binary] = _qp.round_binaries(miqp, x, lo, hi)
+    if not _qp.feasible(miqp, x):
+        return _qp.QPResult(Status.INFEASIBLE)
+    return _qp.QPResult(Status.OPTIMAL, x, miqp.objective(x), _qp.EXIT_OPTIMAL)
+
+
+def _from_qp(miqp: MIQP, res: _qp.QPResult, *, nodes: int, message: str) -> Solution:
+    """Solution of a problem whose binaries are all fixed (one continuous QP)."""
+    if res.ok:
+        return make_solution(miqp, Status.OPTIMAL, res.x, nodes=nodes, backend=NAME,
+                             message=message)
+    status = Status.INFEASIBLE if res.status is Status.INFEASIBLE else Status.SOLVER_ERROR
+    return make_solution(miqp, status, nodes=nodes, backend=NAME, message=message)
