@@ -8,6 +8,7 @@ fixed values (:attr:`Robot.held`). Positions are in the model's world frame, m.
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
@@ -25,7 +26,24 @@ from toolbox.kinematics import (
 
 from .capsule_fit import LinkCapsule
 
-__all__ = ["Robot", "LinkCapsule"]
+__all__ = ["Robot", "LinkCapsule", "KinematicSnapshot"]
+
+
+@dataclass(frozen=True)
+class KinematicSnapshot:
+    """Everything the control loop reads from the kinematics at one configuration.
+
+    P0, P1 (nc, 3) capsule ends, m; radii (nc,), m; J0, J1 (nc, 3, n) their position
+    Jacobians, m/rad; ee_position (3,), m; ee_jacobian (3, n), m/rad.
+    """
+
+    P0: np.ndarray
+    P1: np.ndarray
+    radii: np.ndarray
+    J0: np.ndarray
+    J1: np.ndarray
+    ee_position: np.ndarray
+    ee_jacobian: np.ndarray
 
 
 class Robot:
@@ -93,6 +111,7 @@ class Robot:
         self.limit_sources = {k: dict(v) for k, v in (limit_sources or {}).items()}
         self._symbolic: SymbolicKinematics | None = None
         self._capsule_function: ca.Function | None = None
+        self._snapshot: _SnapshotFunction | None = None
 
     def _vector(self, value: np.ndarray, what: str) -> np.ndarray:
         out = np.array(value, dtype=float).reshape(-1)
@@ -189,6 +208,18 @@ class Robot:
                        for c, p in zip(self.capsules, P1, strict=True)]).reshape(-1, 3, self.n)
         return J0, J1
 
+    def snapshot(self, q_act: np.ndarray) -> KinematicSnapshot:
+        """Capsules, their end-point Jacobians and the end effector in one evaluation.
+
+        The same numbers as :meth:`capsule_endpoints`, :meth:`capsule_jacobians`,
+        :meth:`ee_position` and :meth:`ee_jacobian` (to rounding), from the generated CasADi
+        kinematics evaluated through a preallocated buffer: the control loop needs all of
+        them every step, and this costs a few microseconds instead of a fraction of a ms.
+        """
+        if self._snapshot is None:
+            self._snapshot = _SnapshotFunction(self)
+        return self._snapshot(np.asarray(q_act, dtype=float))
+
     # ------------------------------------------------------------------ symbolic kinematics
 
     def casadi_kinematics(self) -> SymbolicKinematics:
@@ -209,3 +240,36 @@ class Robot:
                 f"{self.name}_capsule_endpoints", [q], [P0(q)[0], P1(q)[0]],
                 ["q_act"], ["P0", "P1"])
         return self._capsule_function
+
+
+class _SnapshotFunction:
+    """Buffered CasADi evaluation of capsule ends, their Jacobians and the end effector."""
+
+    def __init__(self, robot: Robot) -> None:
+        kin = robot.casadi_kinematics()
+        caps = robot.capsules
+        frames = [c.frame_id for c in caps] * 2 + [robot.ee_frame_id]
+        pts = np.array([c.p0 for c in caps] + [c.p1 for c in caps] + [np.zeros(3)])
+        fun = kin.points("snapshot", frames, pts.reshape(-1, 3))
+        P, J = fun(kin.q)
+        flat = ca.Function(f"{robot.name}_snapshot", [kin.q], [ca.densify(ca.vertcat(ca.vec(P),
+                                                                           ca.vec(J)))])
+        self.nc, self.n = len(caps), robot.n
+        self.radii = np.array([c.radius for c in caps])
+        self._q = np.zeros(robot.n)
+        self._out = np.zeros(int(flat.numel_out(0)))
+        self._fun = flat  # keep the function alive with its buffer
+        self._buf, self._trigger = flat.buffer()
+        self._buf.set_arg(0, memoryview(self._q))
+        self._buf.set_res(0, memoryview(self._out))
+
+    def __call__(self, q_act: np.ndarray) -> KinematicSnapshot:
+        self._q[:] = q_act
+        self._trigger()
+        k = 2 * self.nc + 1
+        P = self._out[: 3 * k].reshape(k, 3)                 # column-major (3, k) -> rows
+        J = self._out[3 * k:].reshape(self.n, 3 * k).T.reshape(k, 3, self.n)
+        nc = self.nc
+        return KinematicSnapshot(P[:nc].copy(), P[nc:2 * nc].copy(), self.radii,
+                                 J[:nc].copy(), J[nc:2 * nc].copy(), P[-1].copy(),
+                                 J[-1].copy())

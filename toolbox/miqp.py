@@ -90,6 +90,27 @@ class MIQP:
         if not np.allclose(self.H, self.H.T, atol=1e-9 * max(1.0, np.abs(self.H).max(initial=0))):
             raise ModelError("MIQP: H must be symmetric; pass 0.5 (H + H') instead")
 
+    @classmethod
+    def trusted(cls, **fields) -> MIQP:
+        """Build without validation, for data from the toolbox's own parametric functions
+        (shapes fixed once at build time; called every control step)."""
+        obj = object.__new__(cls)
+        defaults = {"c": 0.0, "binary_stage": None, "binary_names": (), "labels": (),
+                    "meta": {}}
+        for k, v in {**defaults, **fields}.items():
+            object.__setattr__(obj, k, v)
+        if obj.binary_stage is None:
+            object.__setattr__(obj, "binary_stage", np.full(obj.binary.size, -1, dtype=int))
+        return obj
+
+    def evolve(self, **changes) -> MIQP:
+        """A copy with some fields changed, without re-validation (for presolve links,
+        which keep shapes consistent by construction)."""
+        fields = {k: getattr(self, k) for k in ("H", "f", "A", "lbA", "ubA", "lbx", "ubx",
+                                                "binary", "c", "binary_stage", "binary_names",
+                                                "labels", "meta")}
+        return MIQP.trusted(**{**fields, **changes})
+
     @property
     def n(self) -> int:
         """Number of variables."""

@@ -98,27 +98,34 @@ class HybridMPC:
         return self._param_matrix(params)[k]
 
     def _param_matrix(self, params: Mapping | None) -> np.ndarray:
-        params = dict(params or {})
+        params = params or {}
         N = self.horizon
-        pvars = self.stage.p_vars
-        known = {v.name for v in pvars}
-        unknown = set(params) - known
-        if unknown:
-            raise ModelError(f"unknown parameter(s) {sorted(unknown)}; the system declares "
-                             f"{sorted(known) or 'none'}")
-        cols = []
-        for v in pvars:
-            if v.name not in params:
-                raise ModelError(f"parameter '{v.name}' has no value; pass params={{'{v.name}':"
-                                 f" ...}} (shape {v.shape}, or one per stage)")
-            cols.append(_per_stage(v.name, params[v.name], v.shape, N))
-        if not cols:
-            return np.zeros((N + 1, 0))
-        out = np.hstack(cols)
+        layout = self._layout()
+        if len(params) != len(layout) or any(name not in params for name, *_ in layout):
+            unknown = set(params) - {name for name, *_ in layout}
+            if unknown:
+                raise ModelError(f"unknown parameter(s) {sorted(unknown)}; the system "
+                                 f"declares {sorted(n for n, *_ in layout) or 'none'}")
+            for name, shape, *_ in layout:
+                if name not in params:
+                    raise ModelError(f"parameter '{name}' has no value; pass params={{'{name}':"
+                                     f" ...}} (shape {shape}, or one per stage)")
+        out = np.empty((N + 1, self.stage.np_))
+        for name, shape, size, start in layout:
+            out[:, start:start + size] = _per_stage(name, params[name], shape, N)
         if not np.all(np.isfinite(out)):
             raise ModelError("parameters contain NaN or inf; check the measurements feeding "
                              "them")
         return out
+
+    def _layout(self) -> list[tuple[str, tuple[int, int], int, int]]:
+        if not hasattr(self, "_layout_cache"):
+            rows, start = [], 0
+            for v in self.stage.p_vars:
+                rows.append((v.name, v.shape, v.size, start))
+                start += v.size
+            self._layout_cache = rows
+        return self._layout_cache
 
     def parameter_vector(self, x0, params: Mapping | None = None,
                          previous: np.ndarray | None = None) -> np.ndarray:
@@ -221,19 +228,22 @@ class HybridMPC:
 
 
 def _per_stage(name: str, value, shape: tuple[int, int], N: int) -> np.ndarray:
-    """Values of a parameter at stages 0..N as an (N + 1, size) array (column-major)."""
+    """Values of a parameter at stages 0..N as an (N + 1, size) array (column-major).
+
+    A value of the parameter's shape (or any array with that many entries) is used at
+    every stage; an array whose leading dimension is N or N + 1 gives one value per stage
+    (with N, the last value is repeated for the terminal stage).
+    """
     size = shape[0] * shape[1]
-    a = np.asarray(value, float)
-    if a.size == size and a.ndim <= 2 and (a.ndim < 2 or a.shape == shape or 1 in shape):
-        flat = a.reshape(shape, order="C").reshape(-1, order="F") if a.ndim == 2 else a.reshape(-1)
-        return np.tile(flat, (N + 1, 1))
+    a = np.asarray(value, dtype=float)
+    if a.shape == shape or (a.size == size and (a.ndim <= 1 or 1 in shape)):
+        flat = a.reshape(-1, order="F") if a.ndim == 2 else a.reshape(-1)
+        return flat[None, :]
     for stages in (N + 1, N):
-        if a.shape[:1] == (stages,) and a[0].size == size:
-            rows = np.array([np.asarray(a[k]).reshape(shape).reshape(-1, order="F")
-                             if np.asarray(a[k]).ndim == 2 else np.asarray(a[k]).reshape(-1)
-                             for k in range(stages)])
-            if stages == N:
-                rows = np.vstack([rows, rows[-1:]])
-            return rows
+        if a.ndim >= 1 and a.shape[0] == stages and a[0].size == size:
+            per = a.reshape(stages, *shape) if a[0].ndim == 2 else a.reshape(stages, -1)
+            rows = (per.transpose(0, 2, 1).reshape(stages, size) if per.ndim == 3
+                    else per)
+            return rows if stages == N + 1 else np.vstack([rows, rows[-1:]])
     raise DimensionError(f"parameter '{name}' must have shape {shape} (same at every stage) "
                          f"or ({N} or {N + 1}, ...) per stage; got {a.shape}")

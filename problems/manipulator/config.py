@@ -28,6 +28,9 @@ class ControllerConfig:
         hard acceleration of 6 rad/s^2 on four joints cost 0.14, a tenth of one hard step.
     w_switch : float
         Weight of the switching (chattering) penalty (paper: 1).
+    w_slack : float
+        Price per metre of missing clearance in the recovery problem (solved only when
+        the hard safety rows admit no solution).
     d_min : float
         Clearance kept between robot capsules and the human's swept volumes, m.
     pair_cutoff : float
@@ -46,6 +49,9 @@ class ControllerConfig:
     csf_gain, csf_range, csf_gamma : float
         Kinetostatic safety field: gain (rad per unit field), distance where it vanishes
         (m), kinetic factor gamma >= 1.
+    csf_null_space : bool
+        Project the safety field onto the task's null space (eq. 4 as written) instead of
+        applying it in the whole joint space.
     dodge_step : float
         Largest joint change towards q_ev, rad.
     task_step : float
@@ -60,6 +66,13 @@ class ControllerConfig:
         Time allowed for one MIQP solve, s; beyond it the step falls back.
     human_horizon : float or None
         Horizon of the swept volumes, s (None: N Ts).
+    baseline_objective : {"nominal", "target"}
+        Objective of the baseline's one-step avoidance: the least correction of the nominal
+        acceleration (a safety filter, default) or the distance to the target.
+    stagewise_swept : bool
+        Stage h keeps clear of the volume the human can reach by time h Ts (an extension
+        of eq. 3: same frozen E, per-stage H); False is the paper's single volume over the
+        whole horizon for every stage.
     """
 
     Ts: float = 0.05
@@ -69,6 +82,7 @@ class ControllerConfig:
     w_hard: float = 1.5
     w_f: float = 1e-3
     w_switch: float = 1.0
+    w_slack: float = 1e3
     d_min: float = 0.05
     pair_cutoff: float = 0.6
     max_pairs: int = 10
@@ -79,6 +93,7 @@ class ControllerConfig:
     csf_gain: float = 0.05
     csf_range: float = 0.5
     csf_gamma: float = 1.5
+    csf_null_space: bool = False
     dodge_step: float = 0.4
     task_step: float = 0.05
     goal_tolerance: float = 0.01
@@ -86,6 +101,8 @@ class ControllerConfig:
     backend: str = "daqp"
     time_budget: float = 0.04
     human_horizon: float | None = None
+    baseline_objective: str = "nominal"
+    stagewise_swept: bool = True
     extra: dict = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
@@ -95,7 +112,7 @@ class ControllerConfig:
             if not getattr(self, name) > 0:
                 raise ModelError(f"ControllerConfig.{name} must be > 0, got "
                                  f"{getattr(self, name)!r}")
-        for name in ("w_soft", "w_hard", "w_f", "w_switch", "d_min", "csf_gain"):
+        for name in ("w_soft", "w_hard", "w_f", "w_switch", "w_slack", "d_min", "csf_gain"):
             if not getattr(self, name) >= 0:
                 raise ModelError(f"ControllerConfig.{name} must be >= 0, got "
                                  f"{getattr(self, name)!r}")
@@ -103,6 +120,9 @@ class ControllerConfig:
             raise ModelError(f"ControllerConfig.N must be a positive integer, got {self.N!r}")
         if not isinstance(self.max_pairs, (int, np.integer)) or self.max_pairs < 1:
             raise ModelError("ControllerConfig.max_pairs must be a positive integer")
+        if self.baseline_objective not in ("nominal", "target"):
+            raise ModelError("ControllerConfig.baseline_objective must be 'nominal' or "
+                             f"'target', got {self.baseline_objective!r}")
         if self.csf_gamma < 1:
             raise ModelError("ControllerConfig.csf_gamma must be >= 1 (Polverini et al.)")
         for name in ("v_task_scale", "a_task_scale", "dodge_scale"):

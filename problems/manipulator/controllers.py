@@ -15,13 +15,12 @@ from dataclasses import dataclass, field
 import daqp
 import numpy as np
 
-from toolbox.errors import ModelError
 from toolbox.geometry import pairwise_capsule_distance, swept_capsules
 from toolbox.solution import Status
 
 from .config import ControllerConfig, ISOConfig
 from .hybrid_model import manipulator_mpc
-from .safety import robot_geometry, safety_rows
+from .safety import reach_growth, robot_geometry, safety_rows, stagewise_bounds
 from .safety_field import dodge_configuration
 from .trajectory import TrajectoryGenerator, braking
 
@@ -44,18 +43,22 @@ class Command:
     info: dict = field(default_factory=dict)
 
 
-def swept_volumes(human, horizon: float):
-    """Swept capsules of the human over ``horizon`` s; a human faster than the assumed
-    bounds gets bounds raised to the measured speed (and the event is logged)."""
-    try:
-        return human.swept(horizon), False
-    except ModelError:
-        speed = np.maximum(np.linalg.norm(human.V0, axis=-1), np.linalg.norm(human.V1, axis=-1))
-        v_max = np.maximum(human.v_max, speed * 1.05)
-        log.warning("human faster than the assumed bound (%.2f m/s); swept volumes enlarged",
-                    float(speed.max()))
-        return swept_capsules(human.P0, human.P1, human.V0, human.V1, human.radii, horizon,
-                              v_max, human.a_max), True
+def human_bounds(human) -> tuple[np.ndarray, bool]:
+    """Speed bounds to assume (m/s): the declared ones, raised to the measured speed when
+    the human moves faster than assumed (the event is logged and reported)."""
+    speed = np.maximum(np.linalg.norm(human.V0, axis=-1), np.linalg.norm(human.V1, axis=-1))
+    if np.all(speed <= human.v_max * (1 + 1e-9) + 1e-9):
+        return human.v_max, False
+    log.warning("human faster than the assumed bound (%.2f m/s); swept volumes enlarged",
+                float(speed.max()))
+    return np.maximum(human.v_max, speed * 1.05), True
+
+
+def swept_volumes(human, horizon: float, allow_shift: bool = True):
+    """Swept capsules of the human over ``horizon`` s (see :func:`human_bounds`)."""
+    v_max, too_fast = human_bounds(human)
+    return swept_capsules(human.P0, human.P1, human.V0, human.V1, human.radii, horizon,
+                          v_max, human.a_max, allow_shift=allow_shift), too_fast
 
 
 class Controller:
@@ -68,7 +71,8 @@ class Controller:
         self.robot = robot
         self.cfg = cfg or ControllerConfig()
         self.tga = TrajectoryGenerator(robot.v_max * self.cfg.v_task_scale,
-                                       robot.a_max * self.cfg.a_task_scale, self.cfg.j_max)
+                                       robot.a_max * self.cfg.a_task_scale, self.cfg.j_max,
+                                       a_brake=robot.a_max)
 
     def reset(self) -> None:
         """Forget the previous step."""
@@ -117,28 +121,44 @@ class HybridController(Controller):
         c = self.cfg
         self.mpc = manipulator_mpc(robot.q_lower, robot.q_upper, robot.v_max, robot.a_max, c,
                                    **mpc_options)
+        self.recovery = manipulator_mpc(robot.q_lower, robot.q_upper, robot.v_max,
+                                        robot.a_max, c, recovery=True, **mpc_options)
         self.dodge_tga = TrajectoryGenerator(robot.v_max * c.dodge_scale,
-                                             robot.a_max * c.dodge_scale, c.j_max)
+                                             robot.a_max * c.dodge_scale, c.j_max,
+                                             a_brake=robot.a_max)
         self.solver_fault = solver_fault
         self.steps = 0
 
     def reset(self) -> None:
         self.mpc.reset()
+        self.recovery.reset()
         self.steps = 0
+
+    def _ee_of(self, target) -> np.ndarray:
+        key = tuple(np.round(target, 12))
+        if getattr(self, "_ee_key", None) != key:
+            self._ee_key, self._ee_target = key, self.robot.snapshot(target).ee_position
+        return self._ee_target
 
     def parameters(self, q, qd, target, human) -> tuple[dict, dict]:
         """The MIQP parameters of this step and diagnostics."""
         c, robot = self.cfg, self.robot
-        swept, too_fast = swept_volumes(human, c.horizon_s)
+        swept, too_fast = swept_volumes(human, c.horizon_s, allow_shift=not c.stagewise_swept)
         geo = robot_geometry(robot, q)
         rows = safety_rows(geo, swept.p0, swept.p1, swept.radius, c)
+        H = rows.H
+        if c.stagewise_swept:
+            v_max, _ = human_bounds(human)
+            times = c.Ts * np.arange(1, c.N + 1) * (c.horizon_s / (c.N * c.Ts))
+            H = stagewise_bounds(rows, swept.growth,
+                                 reach_growth(human.V0, human.V1, v_max, human.a_max, times))
         u_nom = self.nominal(q, qd, target)
-        q_ev = dodge_configuration(q, qd, robot.ee_position(q), robot.ee_position(target),
-                                   robot.ee_jacobian(q), geo, rows, robot.q_lower,
+        q_ev = dodge_configuration(q, qd, geo.ee_position, self._ee_of(target),
+                                   geo.ee_jacobian, geo, rows, robot.q_lower,
                                    robot.q_upper, c)
         u_dodge = self.dodge_tga.accelerations(q, qd, q_ev, c.Ts, c.N)
         params = {"u_nom": u_nom, "u_dodge": u_dodge, "q_f": target, "q_now": q,
-                  "E": rows.E, "H": rows.H}
+                  "E": rows.E, "H": H}
         info = {"swept_distance": rows.min_distance, "pairs": int(len(rows.pairs)),
                 "q_ev": q_ev, "human_too_fast": too_fast, "_rows": rows}
         return params, info
@@ -169,11 +189,22 @@ class HybridController(Controller):
             sol = _with_variables(self.mpc, sol, x0, params)
             return Command(self._applied(sol, params), self._mode(sol), sol.solve_time_s,
                            True, info)
-        return self._fallback(t, q, qd, target, human, sol, info)
+        return self._fallback(t, x0, q, qd, target, params, sol, info)
 
-    def _fallback(self, t, q, qd, target, human, sol, info) -> Command:
-        """No safe MIQP answer: the one-step evasive QP, otherwise a braking stop."""
+    def _fallback(self, t, x0, q, qd, target, params, sol, info) -> Command:
+        """No MIQP answer within the hard safety rows (the clearance is already below the
+        margin, or the solver failed): the recovery MIQP with slacked rows, else the
+        one-step evasive QP, else a braking stop."""
         rows = info.pop("_rows")
+        if sol.status is Status.INFEASIBLE:
+            self.recovery._prev, self.recovery._warm = self.mpc._prev, self.mpc._warm
+            _, rec = self.recovery.step(x0, params, time_limit=self.cfg.time_budget)
+            if rec.status is Status.OPTIMAL:
+                info["status"] = "recovery"
+                info["slack_m"] = float(np.max(rec.variables["slack"]))
+                self.mpc._prev, self.mpc._warm = self.recovery._prev, self.recovery._warm
+                return Command(self._applied(rec, params), self._mode(rec),
+                               sol.solve_time_s + rec.solve_time_s, True, info)
         u, ok = one_step_avoidance(self.robot, self.cfg, q, qd, target, rows)
         what = "one-step evasive correction" if ok else "braking"
         log.warning("t=%.2f s: MIQP %s (%s); %s", t, sol.status.value, sol.message, what)
@@ -220,22 +251,25 @@ class BaselineController(Controller):
         if np.all(rows.E @ dq <= rows.H + 1e-12):
             return Command(u_nom, "nominal", 0.0, False, info)
         t0 = time.perf_counter()
-        u, ok = self._avoidance(q, qd, target, rows)
+        u, ok = self._avoidance(q, qd, target, rows, u_nom)
         dt = time.perf_counter() - t0
         if not ok:
             log.warning("t=%.2f s: baseline avoidance QP infeasible; braking", t)
             return Command(self.brake(qd), "avoidance", dt, True, info)
         return Command(u, "avoidance", dt, False, info)
 
-    def _avoidance(self, q, qd, target, rows) -> tuple[np.ndarray, bool]:
-        return one_step_avoidance(self.robot, self.cfg, q, qd, target, rows)
+    def _avoidance(self, q, qd, target, rows, u_nom) -> tuple[np.ndarray, bool]:
+        if self.cfg.baseline_objective == "target":
+            return one_step_avoidance(self.robot, self.cfg, q, qd, target, rows)
+        return one_step_avoidance(self.robot, self.cfg, q, qd, target, rows, u_ref=u_nom)
 
 
 def one_step_avoidance(robot, cfg: ControllerConfig, q, qd, target, rows,
-                       rho: float = 1e4) -> tuple[np.ndarray, bool]:
+                       rho: float = 1e4, u_ref=None) -> tuple[np.ndarray, bool]:
     """The myopic corrective acceleration: one step ahead, safety rows softened.
 
-    min  w_q ||q1 - q_f||^2 + w_f ||u||^2 + rho ||s||^2
+    min  w_q ||q1 - q_f||^2 + w_f ||u||^2 + rho ||s||^2     (u_ref None: towards the target)
+    min  ||u - u_ref||^2 + rho ||s||^2                       (else: least correction of u_ref)
     s.t. E (q1 - q) <= H + s, s >= 0, |u| <= a_max, |qd + Ts u| <= v_max, q1 in limits,
 
     with q1 = q + Ts qd + Ts^2/2 u.  The slack makes it move away as far as one step allows
@@ -246,9 +280,13 @@ def one_step_avoidance(robot, cfg: ControllerConfig, q, qd, target, rows,
     a = 0.5 * Ts ** 2
     q_free = q + Ts * qd
     H = np.zeros((n + m, n + m))
-    H[:n, :n] = 2 * (cfg.w_q * a * a + cfg.w_f) * np.eye(n)
     H[n:, n:] = 2 * rho * np.eye(m)
-    f = np.concatenate([2 * cfg.w_q * a * (q_free - target), np.zeros(m)])
+    if u_ref is None:
+        H[:n, :n] = 2 * (cfg.w_q * a * a + cfg.w_f) * np.eye(n)
+        f = np.concatenate([2 * cfg.w_q * a * (q_free - target), np.zeros(m)])
+    else:
+        H[:n, :n] = 2 * np.eye(n)
+        f = np.concatenate([-2 * np.asarray(u_ref, float), np.zeros(m)])
     A = np.zeros((m + 2 * n, n + m))
     A[:m, :n], A[:m, n:] = rows.E * a, -np.eye(m)
     A[m:m + n, :n] = np.eye(n) * Ts
@@ -278,26 +316,23 @@ class SSMController(Controller):
 
     def command(self, t, q, qd, target, human) -> Command:
         c, iso = self.cfg, self.iso
-        P0, P1, r = self.robot.capsule_endpoints(q)
-        sep = float(np.min(pairwise_capsule_distance(P0, P1, r, human.P0, human.P1,
-                                                     human.radii).distance))
+        geo = self.robot.snapshot(q)
+        sep = float(np.min(pairwise_capsule_distance(geo.P0, geo.P1, geo.radii, human.P0,
+                                                     human.P1, human.radii).distance))
         info = {"separation": sep}
         if sep <= iso.protective_distance(0.0):
             return Command(self.brake(qd), "stopped", 0.0, False, info)
         v_allow = _allowed_speed(sep, iso)
-        J0, J1 = self.robot.capsule_jacobians(q)
+        J0, J1 = geo.J0, geo.J1
         # Cartesian speed of the fastest capsule end at full task speed (upper bound)
         v_full = float(np.max(np.abs(np.concatenate([J0, J1])) @ self.v_task))
         scale = min(1.0, v_allow / max(v_full, 1e-9))
         if scale >= 1.0:
             return Command(self.nominal(q, qd, target)[0], "nominal", 0.0, False, info)
-        tga = TrajectoryGenerator(np.maximum(self.v_task * scale, 1e-4), self.a_task, c.j_max)
+        # the scaled limit may be below the current speed: the generator brakes down to it
+        tga = TrajectoryGenerator(np.maximum(self.v_task * scale, 1e-4), self.a_task, c.j_max,
+                                  a_brake=self.robot.a_max)
         u = tga.accelerations(q, qd, target, c.Ts, 1)[0]
-        # the new speed limit may be below the current speed: brake down to it
-        over = np.abs(qd) > self.v_task * scale
-        u = np.where(over, -np.sign(qd) * np.minimum(self.robot.a_max,
-                                                      (np.abs(qd) - self.v_task * scale) / c.Ts),
-                     u)
         info["scale"] = scale
         return Command(u, "scaled", 0.0, False, info)
 

@@ -25,8 +25,14 @@ from .config import ControllerConfig
 
 
 def manipulator_system(q_lower: np.ndarray, q_upper: np.ndarray, v_max: np.ndarray,
-                       a_max: np.ndarray, cfg: ControllerConfig) -> HybridSystem:
-    """The hybrid system for ``n`` actuated joints with limits (rad, rad/s, rad/s^2)."""
+                       a_max: np.ndarray, cfg: ControllerConfig,
+                       recovery: bool = False) -> HybridSystem:
+    """The hybrid system for ``n`` actuated joints with limits (rad, rad/s, rad/s^2).
+
+    With ``recovery`` the safety rows get one slack per stage (``slack >= 0``, m), for the
+    recovery problem solved when the clearance is already below the margin and the hard
+    rows admit no solution.
+    """
     n = len(a_max)
     Ts = cfg.Ts
     s = HybridSystem("manipulator")
@@ -47,7 +53,11 @@ def manipulator_system(q_lower: np.ndarray, q_upper: np.ndarray, v_max: np.ndarr
     q_next = q + 0.5 * Ts * (qd + qd_next)
     s.set_dynamics(q, q_next)
     s.add_logic(AtMostOne(d1, d2), name="one_mode")
-    s.constraint(E @ (q_next - q_now), ub=H, name="safety")
+    if recovery:
+        slack = s.auxiliary("slack", 1, lb=0.0, ub=np.inf)
+        s.constraint(E @ (q_next - q_now) - slack, ub=H, name="safety")
+    else:
+        s.constraint(E @ (q_next - q_now), ub=H, name="safety")
     return s
 
 
@@ -60,11 +70,15 @@ def manipulator_cost(s: HybridSystem, cfg: ControllerConfig) -> Cost:
     cost.track(v["f"].sym, cfg.w_f)
     if cfg.w_switch > 0:
         cost.switch_penalty(v["d1"].sym, cfg.w_switch).switch_penalty(v["d2"].sym, cfg.w_switch)
+    if "slack" in v:
+        # exact-penalty style: a linear price dominates every other term per metre of
+        # missing clearance, the quadratic part spreads the recovery over the horizon
+        cost.linear(v["slack"].sym, cfg.w_slack).track(v["slack"].sym, 10 * cfg.w_slack)
     return cost
 
 
 def manipulator_mpc(q_lower, q_upper, v_max, a_max, cfg: ControllerConfig,
-                    **mpc_options) -> HybridMPC:
-    """The parametric hybrid MPC, built once."""
-    s = manipulator_system(q_lower, q_upper, v_max, a_max, cfg)
+                    recovery: bool = False, **mpc_options) -> HybridMPC:
+    """The parametric hybrid MPC, built once (``recovery``: with slacked safety rows)."""
+    s = manipulator_system(q_lower, q_upper, v_max, a_max, cfg, recovery)
     return HybridMPC(s, manipulator_cost(s, cfg), cfg.N, backend=cfg.backend, **mpc_options)

@@ -45,16 +45,16 @@ def true_distance(robot, q0, qd0, u, human_at, t: float, Ts: float) -> float:
         tau = Ts * i / SUBSTEPS
         q = q0 + tau * qd0 + 0.5 * tau ** 2 * u
         h = human_at(t + tau)
-        P0, P1, r = robot.capsule_endpoints(q)
-        d = pairwise_capsule_distance(P0, P1, r, h.P0, h.P1, h.radii).distance
+        g = robot.snapshot(q)
+        d = pairwise_capsule_distance(g.P0, g.P1, g.radii, h.P0, h.P1, h.radii).distance
         best = min(best, float(d.min()))
     return best
 
 
 def robot_speed(robot, q, qd) -> float:
     """Largest speed of a capsule end point, m/s (the v_r of the ISO audit)."""
-    J0, J1 = robot.capsule_jacobians(q)
-    return float(np.max(np.linalg.norm(np.concatenate([J0, J1]) @ qd, axis=-1)))
+    g = robot.snapshot(q)
+    return float(np.max(np.linalg.norm(np.concatenate([g.J0, g.J1]) @ qd, axis=-1)))
 
 
 def run(robot, scenario, controller: str = "hybrid", cfg: ControllerConfig | None = None,

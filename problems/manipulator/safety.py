@@ -17,32 +17,21 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from toolbox.geometry import CapsuleDistance, pairwise_capsule_distance
+from robots.robot import KinematicSnapshot
+from toolbox.geometry import CapsuleDistance, pairwise_capsule_distance, reach_bound
 
 from .config import ControllerConfig
 
 PAD_H = 1e3  # right-hand side of an empty row (never active; presolve drops it)
 
 
-@dataclass(frozen=True)
-class RobotGeometry:
-    """Robot capsules and their end-point Jacobians at one configuration.
-
-    P0, P1 (nc, 3) m, radii (nc,) m, J0, J1 (nc, 3, n) m/rad.
-    """
-
-    P0: np.ndarray
-    P1: np.ndarray
-    radii: np.ndarray
-    J0: np.ndarray
-    J1: np.ndarray
+#: capsules (P0, P1, radii), end-point Jacobians (J0, J1) and end effector at one q
+RobotGeometry = KinematicSnapshot
 
 
 def robot_geometry(robot, q: np.ndarray) -> RobotGeometry:
-    """Capsules and Jacobians of ``robot`` at ``q`` (one kinematics pass per capsule end)."""
-    P0, P1, r = robot.capsule_endpoints(q)
-    J0, J1 = robot.capsule_jacobians(q)
-    return RobotGeometry(P0, P1, r, J0, J1)
+    """Capsules, Jacobians and end effector of ``robot`` at ``q`` (one generated-code call)."""
+    return robot.snapshot(q)
 
 
 @dataclass(frozen=True)
@@ -83,3 +72,33 @@ def safety_rows(geo: RobotGeometry, S0: np.ndarray, S1: np.ndarray, SR: np.ndarr
         E[r] = dist.normal[i, j] @ Jp[i, j]
         H[r] = d[i, j] - cfg.d_min
     return SafetyRows(E, H, pairs, dist)
+
+
+def reach_growth(V0: np.ndarray, V1: np.ndarray, v_max: np.ndarray, a_max: np.ndarray,
+                 times: np.ndarray) -> np.ndarray:
+    """How far each human capsule can grow within each look-ahead time, (len(times), nh), m.
+
+    The radius growth of :func:`toolbox.geometry.swept_capsules` about the current axis,
+    for horizons ``times`` (s).
+    """
+    s0, s1 = np.linalg.norm(V0, axis=-1), np.linalg.norm(V1, axis=-1)
+    out = []
+    for T in np.asarray(times, float):
+        g0, _ = reach_bound(s0, T, v_max, a_max)
+        g1, _ = reach_bound(s1, T, v_max, a_max)
+        out.append(np.maximum(g0, g1))
+    return np.array(out)
+
+
+def stagewise_bounds(rows: SafetyRows, growth_full: np.ndarray,
+                     growth_stage: np.ndarray) -> np.ndarray:
+    """Per-stage right-hand sides (N, max_pairs): the clearance to the volume the human
+    can reach by each stage's time instead of by the end of the horizon.
+
+    ``growth_full`` (nh,) is the growth of the swept capsules the rows were computed
+    against (same axes), ``growth_stage`` (N, nh) the growth by each stage's time.
+    """
+    H = np.repeat(rows.H[None, :], growth_stage.shape[0], axis=0)
+    for r, (_, j) in enumerate(rows.pairs):
+        H[:, r] += growth_full[j] - growth_stage[:, j]
+    return H

@@ -8,6 +8,12 @@ each human capsule) points away from the human, grows as 1/distance and vanishes
 the point's velocity and the direction to the human, makes it stronger when the point
 moves towards the human.  The task step is clipped to ``task_step`` so that q_ev is a
 nearby dodge, the joint change to ``dodge_step``, and q_ev stays inside the limits.
+
+With ``csf_null_space`` the field acts only in the null space of the end-effector task, as
+eq. 4 is written.  For the paper's 4 actuated joints and a 3-D position task that null
+space has one dimension, which leaves almost no room to dodge; by default (reading, see
+docs/reproduction.md) the field acts in the whole joint space and the task step still
+pulls towards the target.
 """
 
 from __future__ import annotations
@@ -46,8 +52,10 @@ def dodge_configuration(q: np.ndarray, qd: np.ndarray, x: np.ndarray, x_target: 
     if norm > cfg.task_step:
         step *= cfg.task_step / norm
     Jp = np.linalg.pinv(J_ee, rcond=1e-4)
-    null = np.eye(len(q)) - Jp @ J_ee
-    dq = Jp @ step + null @ (cfg.csf_gain * safety_field_torque(geo, rows, qd, cfg))
+    q_csf = cfg.csf_gain * safety_field_torque(geo, rows, qd, cfg)
+    if cfg.csf_null_space:
+        q_csf = q_csf - Jp @ (J_ee @ q_csf)
+    dq = Jp @ step + q_csf
     big = np.max(np.abs(dq))
     if big > cfg.dodge_step:
         dq *= cfg.dodge_step / big

@@ -26,10 +26,11 @@ class TrajectoryGenerator:
         Jerk limit, rad/s^3 (inf for acceleration-limited, piecewise-constant acceleration).
     """
 
-    def __init__(self, v_max, a_max, j_max=np.inf) -> None:
+    def __init__(self, v_max, a_max, j_max=np.inf, a_brake=None) -> None:
         self.n = len(v_max)
         self.v_max = np.asarray(v_max, float)
         self.a_max = np.asarray(a_max, float)
+        self.a_brake = self.a_max if a_brake is None else np.asarray(a_brake, float)
         self.j_max = np.broadcast_to(np.asarray(j_max, float), (self.n,)).copy()
         self.otg = Ruckig(self.n)
         self.inp = InputParameter(self.n)
@@ -57,15 +58,26 @@ class TrajectoryGenerator:
     def accelerations(self, q, qd, q_target, Ts: float, N: int) -> np.ndarray:
         """Mean accelerations of the first N sample intervals, (N, n), rad/s^2.
 
-        Starts from the clipped velocity; the first entry also brings a start velocity
-        beyond the limit back to it, as far as a_max allows.
+        A start faster than the velocity limit (after a hard correction, which may use the
+        robot's full speed) is first braked back to the limit at ``a_brake`` (the robot's
+        full deceleration), then the trajectory takes over.
         """
-        qd = np.asarray(qd, float)
-        traj = self.plan(q, qd, q_target)
-        v = np.array([traj.at_time(min(i * Ts, traj.duration))[1] for i in range(N + 1)])
-        v[0] = qd
-        u = np.diff(v, axis=0) / Ts
-        return np.clip(u, -self.a_max, self.a_max)
+        q, qd = np.asarray(q, float).copy(), np.asarray(qd, float).copy()
+        out = np.zeros((N, self.n))
+        i = 0
+        while i < N and np.any(np.abs(qd) > self.v_max + 1e-9):
+            excess = np.maximum(np.abs(qd) - self.v_max, 0.0)
+            out[i] = -np.sign(qd) * np.minimum(self.a_brake, excess / Ts)
+            q += Ts * qd + 0.5 * Ts ** 2 * out[i]
+            qd += Ts * out[i]
+            i += 1
+        if i < N:
+            traj = self.plan(q, qd, q_target)
+            v = np.array([traj.at_time(min(j * Ts, traj.duration))[1]
+                          for j in range(N - i + 1)])
+            v[0] = qd
+            out[i:] = np.clip(np.diff(v, axis=0) / Ts, -self.a_max, self.a_max)
+        return out
 
     def duration(self, q, qd, q_target) -> float:
         """Duration of the trajectory, s."""

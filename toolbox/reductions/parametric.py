@@ -32,6 +32,16 @@ class ParametricMIQP:
                                     ["H", "f", "c", "A", "g0", "lbg", "ubg"])
         self.n = int(w.numel())
         self.n_p = int(p.numel())
+        self.m = int(g.numel())
+        # one flat output evaluated through CasADi's buffer interface: no per-call
+        # conversion of seven DMs (about 30 us per output otherwise)
+        flat = ca.vertcat(*[ca.vec(o) for o in outs])
+        self._flat = ca.Function("miqp_data_flat", [p], [flat])
+        self._buf, self._trigger = self._flat.buffer()
+        self._pbuf = np.zeros(self.n_p)
+        self._out = np.zeros(int(flat.numel()))
+        self._buf.set_arg(0, memoryview(self._pbuf))
+        self._buf.set_res(0, memoryview(self._out))
 
     def __call__(self, pvec: np.ndarray) -> MIQP:
         """The numeric MIQP at parameter vector ``pvec``."""
@@ -39,12 +49,16 @@ class ParametricMIQP:
         if pvec.size != self.n_p:
             raise DimensionError(f"parameter vector must have {self.n_p} entries, got "
                                  f"{pvec.size}")
-        H, f, c, A, g0, lbg, ubg = (np.array(o) for o in self.function(pvec))
-        g0 = g0.reshape(-1)
+        self._pbuf[:] = pvec
+        self._trigger()
+        n, m, o = self.n, self.m, self._out
+        sizes = np.cumsum([0, n * n, n, 1, m * n, m, m, m])
+        H, f, c, A, g0, lbg, ubg = (o[sizes[i]:sizes[i + 1]] for i in range(7))
+        H = H.reshape(n, n, order="F")
         qp = self.qp
-        return MIQP(H=0.5 * (H + H.T), f=f.reshape(-1), c=float(c.reshape(-1)[0]),
-                    A=A.reshape(-1, self.n),
-                    lbA=lbg.reshape(-1) - g0, ubA=ubg.reshape(-1) - g0, lbx=qp.lbw, ubx=qp.ubw,
+        return MIQP.trusted(H=0.5 * (H + H.T), f=f.copy(), c=float(c[0]),
+                    A=A.reshape(m, n, order="F").copy(),
+                    lbA=lbg - g0, ubA=ubg - g0, lbx=qp.lbw, ubx=qp.ubw,
                     binary=qp.binary, binary_stage=qp.binary_stage,
                     binary_names=qp.binary_names, labels=qp.labels,
                     meta={"row_names": qp.row_names, "formulation": qp.formulation})

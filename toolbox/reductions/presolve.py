@@ -10,8 +10,6 @@ Neither changes the variables, so inversion is the identity.
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 
 from ..miqp import MIQP
@@ -21,41 +19,37 @@ def row_range(miqp: MIQP) -> tuple[np.ndarray, np.ndarray]:
     """Smallest and largest value of every row over the simple bounds (may be infinite)."""
     A = miqp.A
     pos, neg = np.maximum(A, 0.0), np.minimum(A, 0.0)
-    with np.errstate(invalid="ignore"):
-        lo = _dot_inf(pos, miqp.lbx) + _dot_inf(neg, miqp.ubx)
-        hi = _dot_inf(pos, miqp.ubx) + _dot_inf(neg, miqp.lbx)
+    lbf, ubf = np.isfinite(miqp.lbx), np.isfinite(miqp.ubx)
+    lb, ub = np.where(lbf, miqp.lbx, 0.0), np.where(ubf, miqp.ubx, 0.0)
+    lo = pos @ lb + neg @ ub
+    hi = pos @ ub + neg @ lb
+    # a nonzero coefficient on an infinite bound makes that side of the range infinite
+    if not (lbf.all() and ubf.all()):
+        lo[(pos[:, ~lbf] > 0).any(axis=1) | (neg[:, ~ubf] < 0).any(axis=1)] = -np.inf
+        hi[(pos[:, ~ubf] > 0).any(axis=1) | (neg[:, ~lbf] < 0).any(axis=1)] = np.inf
     return lo, hi
-
-
-def _dot_inf(M: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """``M @ v`` where zero coefficients times infinite bounds count as 0."""
-    finite = np.isfinite(v)
-    out = M[:, finite] @ v[finite]
-    inf_part = M[:, ~finite] * v[~finite]  # only nonzero coefficients yield +-inf
-    inf_part = np.where(M[:, ~finite] == 0, 0.0, inf_part)
-    return out + inf_part.sum(axis=1)
 
 
 def singleton_rows_to_bounds(miqp: MIQP) -> MIQP:
     """Move rows with a single nonzero coefficient into the variable bounds."""
-    nnz = (miqp.A != 0).sum(axis=1)
-    single = np.flatnonzero(nnz == 1)
+    nz = miqp.A != 0
+    single = np.flatnonzero(nz.sum(axis=1) == 1)
     if single.size == 0:
         return miqp
     lbx, ubx = miqp.lbx.copy(), miqp.ubx.copy()
     isbin = np.zeros(miqp.n, bool)
     isbin[miqp.binary] = True
-    for r in single:
-        j = int(np.flatnonzero(miqp.A[r])[0])
-        a = miqp.A[r, j]
-        lo, hi = miqp.lbA[r] / a, miqp.ubA[r] / a
-        if a < 0:
-            lo, hi = hi, lo
-        if isbin[j]:
-            lo, hi = np.ceil(lo - 1e-9), np.floor(hi + 1e-9)
-        lbx[j], ubx[j] = max(lbx[j], lo), min(ubx[j], hi)
+    cols = np.argmax(nz[single], axis=1)
+    a = miqp.A[single, cols]
+    lo, hi = miqp.lbA[single] / a, miqp.ubA[single] / a
+    lo, hi = np.where(a < 0, hi, lo), np.where(a < 0, lo, hi)
+    b = isbin[cols]
+    lo[b], hi[b] = np.ceil(lo[b] - 1e-9), np.floor(hi[b] + 1e-9)
+    # several rows may bound the same variable: np.maximum.at takes them all
+    np.maximum.at(lbx, cols, lo)
+    np.minimum.at(ubx, cols, hi)
     keep = np.setdiff1d(np.arange(miqp.m), single)
-    return _keep_rows(replace(miqp, lbx=lbx, ubx=ubx), keep)
+    return _keep_rows(miqp.evolve(lbx=lbx, ubx=ubx), keep)
 
 
 def drop_implied_rows(miqp: MIQP, tol: float = 1e-9) -> MIQP:
@@ -73,7 +67,7 @@ def _keep_rows(miqp: MIQP, keep: np.ndarray) -> MIQP:
     names = meta.get("row_names")
     if names is not None and len(names) == miqp.m:
         meta["row_names"] = tuple(names[i] for i in keep)
-    return replace(miqp, A=miqp.A[keep], lbA=miqp.lbA[keep], ubA=miqp.ubA[keep], meta=meta)
+    return miqp.evolve(A=miqp.A[keep], lbA=miqp.lbA[keep], ubA=miqp.ubA[keep], meta=meta)
 
 
 def presolve(miqp: MIQP) -> MIQP:
