@@ -43,7 +43,7 @@ def manipulator_system(q_lower: np.ndarray, q_upper: np.ndarray, v_max: np.ndarr
     d2 = s.binary("d2")
     u_nom = s.parameter("u_nom", n)
     u_dodge = s.parameter("u_dodge", n)
-    q_f = s.parameter("q_f", n)
+    s.parameter("q_f", n)
     q_now = s.parameter("q_now", n)
     E = s.parameter("E", (cfg.max_pairs, n))
     H = s.parameter("H", cfg.max_pairs)

@@ -138,7 +138,7 @@ def metrics(log: RunLog, task: PickAndPlace, ctrl, robot, scenario,
     frac = {m: (sum(1 for x in log.mode if x == m) / steps if steps else 0.0) for m in modes}
     dist = np.asarray(log.distance)
     below = np.asarray(log.distance) < np.asarray(log.s_p)
-    solve = [s for s, m in zip(log.solve_ms, log.mode) if s > 0] or [0.0]
+    solve = [s for s in log.solve_ms if s > 0] or [0.0]
     return {
         "controller": ctrl.name,
         "robot": robot.name,
