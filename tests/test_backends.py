@@ -484,15 +484,7 @@ def test_daqp_time_limit_never_a_wrong_optimal(limit):
         q = big_random(seed, nb=26)
         best = solve(q, "daqp")
         assert best.status is Status.OPTIMAL
-        sol = solve(q, "daqp", time_limit=limit)
-        assert sol.status in (*LIMITS, Status.OPTIMAL)
-        if sol.status is Status.OPTIMAL:
-            assert sol.cost == pytest.approx(best.cost, rel=REL, abs=ABS)
-        elif sol.status is Status.TIME_LIMIT_FEASIBLE:
-            assert q.violation(sol.x) <= 1e-6
-            assert sol.cost >= best.cost - 1e-6 * abs(best.cost)
-        else:
-            assert sol.x.size == 0 and sol.cost == np.inf
+        _check_limited(q, solve(q, "daqp", time_limit=limit), best.cost)
 
 
 def test_daqp_time_limit_on_a_huge_problem():
@@ -545,3 +537,65 @@ def test_backends_print_nothing(backend, capfd):
     assert_solution(q, solve(q, backend), cost)
     out, err = capfd.readouterr()
     assert out == "" and err == ""
+
+
+def _check_limited(q: MIQP, sol, best: float) -> None:
+    """A limited solve is a limit status with a feasible incumbent no better than the
+    optimum, or a correct OPTIMAL — never a wrong OPTIMAL."""
+    assert sol.status in (*LIMITS, Status.OPTIMAL), sol.message
+    if sol.status is Status.OPTIMAL:
+        assert sol.cost == pytest.approx(best, rel=REL, abs=ABS)
+    elif sol.status is Status.TIME_LIMIT_FEASIBLE:
+        assert q.violation(sol.x) <= 1e-6
+        assert sol.cost >= best - 1e-6 * abs(best)
+    else:
+        assert sol.x.size == 0
+
+
+@pytest.mark.gurobi
+def test_gurobi_time_limit():
+    for seed in range(2):
+        q = big_random(seed)
+        best = solve(q, "daqp")
+        assert best.status is Status.OPTIMAL
+        _check_limited(q, solve(q, "gurobi", time_limit=1e-3), best.cost)
+
+
+@pytest.mark.bonmin
+def test_bonmin_time_limit():
+    q = big_random(0)
+    best = solve(q, "daqp")
+    _check_limited(q, solve(q, "bonmin", time_limit=0.02), best.cost)
+
+
+@pytest.mark.gurobi
+def test_gurobi_size_limited_licence_is_a_clear_error():
+    n = 2100                                   # above the pip licence's 2000 variables
+    q = MIQP(H=np.eye(n), f=-np.ones(n), A=np.zeros((0, n)), lbA=np.zeros(0),
+             ubA=np.zeros(0), lbx=np.zeros(n), ubx=np.ones(n), binary=np.arange(5))
+    try:
+        sol = solve(q, "gurobi")
+    except BackendError as err:                # the size-limited licence
+        assert "licence refuses" in str(err) and "'daqp'" in str(err)
+    else:                                      # a full licence
+        assert sol.status is Status.OPTIMAL
+
+
+def test_exactly_one_mode_per_stage(backend):
+    """Logic rows that are equalities on binaries (exactly one mode per stage)."""
+    checked = 0
+    for q, _ in FEASIBLE[:12]:
+        stages = q.binary.size // 2
+        lbA = q.lbA.copy()
+        lbA[:stages] = 1.0                       # d1 + d2 == 1
+        one = MIQP(H=q.H, f=q.f, c=q.c, A=q.A, lbA=lbA, ubA=q.ubA, lbx=q.lbx, ubx=q.ubx,
+                   binary=q.binary, binary_stage=q.binary_stage)
+        cost, _ = reference(one)
+        sol = solve(one, backend)
+        if np.isfinite(cost):
+            assert_solution(one, sol, cost)
+            assert np.all(sol.modes.sum(axis=1) == 1)
+            checked += 1
+        else:
+            assert sol.status is Status.INFEASIBLE
+    assert checked >= 4

@@ -92,7 +92,7 @@ def solve(miqp: MIQP, *, time_limit: float | None = None,
     why = _qp.trivial_infeasibility(miqp, lo, hi)
     if why:
         return make_solution(miqp, Status.INFEASIBLE, backend=NAME, message=why)
-    qp = FixedBinaryQP(miqp)
+    qp = FixedBinaryQP(miqp)            # for the warm start and for polishing
     guess = _qp.evaluate_guess(qp, warm_start, lo, hi)
 
     bon = {**DEFAULT_OPTIONS, **options, "algorithm": "B-BB"}

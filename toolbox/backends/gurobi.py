@@ -117,7 +117,6 @@ def solve(miqp: MIQP, *, time_limit: float | None = None,
     why = _qp.trivial_infeasibility(miqp, lo, hi)
     if why:
         return make_solution(miqp, Status.INFEASIBLE, backend=NAME, message=why)
-    qp = FixedBinaryQP(miqp)
     try:
         model, x = _build(gp, miqp, lo, hi)
         with model:
@@ -149,8 +148,9 @@ def solve(miqp: MIQP, *, time_limit: float | None = None,
                              message=f"gurobi failed: {exc}")
 
     text = f"gurobi status {code} ({_STATUS_TEXT.get(code, 'unknown')})"
+    qp = FixedBinaryQP(miqp) if xval is not None else None
     if code == gp.GRB.OPTIMAL:
-        found = _qp.best_of(_qp.polish(qp, xval, lo, hi))
+        found = _qp.best_of(None if qp is None else _qp.polish(qp, xval, lo, hi))
         if found is None:
             return make_solution(miqp, Status.SOLVER_ERROR, nodes=nodes, backend=NAME,
                                  message=f"{text}, but its binary pattern has no feasible "
@@ -161,7 +161,7 @@ def solve(miqp: MIQP, *, time_limit: float | None = None,
         return make_solution(miqp, Status.INFEASIBLE, nodes=nodes, backend=NAME,
                              message=text)
     if code in _LIMITS:
-        found = _qp.best_of(_qp.polish(qp, xval, lo, hi))
+        found = _qp.best_of(None if qp is None else _qp.polish(qp, xval, lo, hi))
         status = Status.TIME_LIMIT_FEASIBLE if found else Status.TIME_LIMIT_NO_INCUMBENT
         return make_solution(miqp, status, None if found is None else found.x,
                              nodes=nodes, backend=NAME, message=text)
