@@ -6,10 +6,11 @@
   binary is fixed, solved exactly by DAQP (set up once, updated per binary pattern);
 * :class:`Deadline` and :func:`make_solution`.
 
-Every backend reports the cost of the *original* MIQP at the point it returns, and
-re-solves the continuous part exactly for the binary pattern it chose ("polishing"), so
-that solvers with loose tolerances (interior point, regularised active set) still return
-the exact optimum of that pattern.
+Every backend reports the cost of the *original* MIQP at the point it returns.  Where
+its point may be inexact (Ipopt inside bonmin, Gurobi's tolerances, DAQP with
+regularised continuous columns) it re-solves the continuous part exactly for the binary
+pattern it chose ("polishing", :func:`polish`), so that it returns the exact optimum of
+that pattern.
 """
 
 from __future__ import annotations

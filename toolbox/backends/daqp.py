@@ -11,10 +11,14 @@ builds one that keeps the answer exact:
   ``eps_j = 1e-7 * scale / width_j^2``; it can bias the choice of binaries by at most
   ``sum eps_j width_j^2 / 8`` (reported in the message when not negligible).
 
-After the search, the continuous part is re-solved exactly with the original Hessian
-for the binary pattern found (:class:`~toolbox.backends._qp.FixedBinaryQP`), and the
-cost of the original MIQP is reported.  ``eps_prox > 0`` silently turns DAQP's branch
-and bound off, so it is refused.
+When only binaries were regularised, the leaf DAQP returns is already the exact
+optimum of its binary pattern (the added term is a constant once the binaries are
+fixed).  Otherwise — continuous regularisation, or an exit flag other than 1 — the
+continuous part is re-solved exactly with the original Hessian for the pattern found
+(:class:`~toolbox.backends._qp.FixedBinaryQP`).  The reported cost is always that of the
+original MIQP.  ``eps_prox > 0`` silently turns DAQP's branch and bound off, so it is
+refused.  DAQP checks its ``time_limit`` inside node QPs and every 32 nodes, so a solve
+can overrun a tight limit by a few node solves.
 """
 
 from __future__ import annotations
