@@ -8,7 +8,7 @@ from tests.reference import brute_force
 from toolbox.backends import available_backends
 from toolbox.mpc import HybridMPC
 
-SEEDS = range(60)
+SEEDS = range(75)
 BACKENDS = available_backends()
 
 
@@ -16,7 +16,7 @@ BACKENDS = available_backends()
 def cases():
     out = []
     for seed in SEEDS:
-        p = random_hybrid.build(seed, target=(seed % 2 == 1))
+        p = random_hybrid.build(seed, target=(seed % 3 == 1))
         mpcs = {f: HybridMPC(p.system, p.cost, p.horizon, formulation=f)
                 for f in ("condensed", "sparse")}
         ref, _ = brute_force(mpcs["condensed"].miqp(p.x0))
