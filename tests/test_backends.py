@@ -599,3 +599,45 @@ def test_exactly_one_mode_per_stage(backend):
         else:
             assert sol.status is Status.INFEASIBLE
     assert checked >= 4
+
+
+def test_daqp_falls_back_to_enumeration_when_its_search_fails(monkeypatch):
+    """DAQP can cycle on degenerate problems; every retry failing, the exact
+    enumeration answers (and says so), unless the fallback is turned off."""
+    import toolbox.backends.daqp as daqp_backend
+
+    calls = []
+
+    def cycling(H, f, A, bounds, sense, settings, start):
+        calls.append(settings)
+        return np.zeros(H.shape[0]), -2, 3
+
+    monkeypatch.setattr(daqp_backend, "_branch_and_bound", cycling)
+    q, cost = FEASIBLE[0]
+    sol = solve(q, "daqp")
+    assert len(calls) == len(daqp_backend._ATTEMPTS)
+    assert_solution(q, sol, cost)
+    assert "answered by exact enumeration" in sol.message and sol.backend == "daqp"
+    off = solve(q, "daqp", fallback=False)
+    assert off.status is Status.SOLVER_ERROR
+    assert "cycling" in off.message and "enumeration" in off.message
+
+
+def test_fixed_binary_qp_recovers_from_a_failed_warm_start():
+    """A QP whose warm-started solve fails is re-solved from scratch."""
+    from toolbox.backends._qp import FixedBinaryQP
+
+    class Cycling:
+        def update(self, **_):
+            return 0
+
+        def solve(self):
+            return np.zeros(0), 0.0, -2, {}
+
+    q, cost = FEASIBLE[1]
+    _, x = reference(q)
+    qp = FixedBinaryQP(q)
+    qp.model = Cycling()
+    res = qp.solve(x[q.binary])
+    assert res.ok and res.cost == pytest.approx(cost, rel=REL, abs=ABS)
+    assert not isinstance(qp.model, Cycling)          # the workspace was rebuilt

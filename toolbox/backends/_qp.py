@@ -218,17 +218,39 @@ class FixedBinaryQP:
         self._bl = np.concatenate([to_daqp_bounds(miqp.lbx[c]), self._lbA_d])
         self.model: daqp.Model | None = None
         self._setup_flag = 1
+        self.solved = 0                    # QPs solved so far
         if nc:
             sense = np.zeros(nc + self._rows.size, dtype=np.intc)
             sense[:nc][miqp.lbx[c] == miqp.ubx[c]] = SENSE_EQUALITY
             sense[nc:][self._lbA == self._ubA] = SENSE_EQUALITY
-            self.model = daqp.Model()
-            if settings:
-                self.model.settings = dict(settings)
-            self._setup_flag, _ = self.model.setup(
-                np.ascontiguousarray(miqp.H[np.ix_(c, c)]), self._fc.copy(),
-                np.ascontiguousarray(Ac[self._rows]), self._bu.copy(), self._bl.copy(),
-                sense)
+            self._settings = dict(settings or {})
+            self._data = (np.ascontiguousarray(miqp.H[np.ix_(c, c)]),
+                          np.ascontiguousarray(Ac[self._rows]), sense)
+            self._setup()
+
+    def _setup(self) -> None:
+        """(Re)build the DAQP workspace (also after a failure, to drop its state)."""
+        Hcc, Ac, sense = self._data
+        self.model = daqp.Model()
+        if self._settings:
+            self.model.settings = self._settings
+        self._setup_flag, _ = self.model.setup(Hcc, self._fc.copy(), Ac, self._bu.copy(),
+                                               self._bl.copy(), sense.copy())
+
+    def _cold(self, f: np.ndarray) -> tuple[np.ndarray, int]:
+        """Solve from scratch after a warm-started failure (cycling on degenerate QPs
+        depends on the start and on the pivoting tolerance), trying DAQP's defaults, a
+        larger pivot tolerance, then forced proximal iterations (exact for a QP without
+        binaries)."""
+        Hcc, Ac, sense = self._data
+        exitflag, xc = EXIT_CYCLE, np.zeros(self._nc)
+        for extra in ({}, {"pivot_tol": 1e-6}, {"eps_prox": 1e-4, "iter_limit": 100000}):
+            xc, _, exitflag, _ = daqp.solve(Hcc, f, Ac, self._bu.copy(), self._bl.copy(),
+                                            sense.copy(), **{**self._settings, **extra})
+            if exitflag in (EXIT_OPTIMAL, EXIT_INFEASIBLE):
+                break
+        self._setup()
+        return xc, exitflag
 
     def logic_ok(self, beta: np.ndarray) -> bool:
         """True when ``beta`` satisfies every row that involves only binaries."""
@@ -250,6 +272,7 @@ class FixedBinaryQP:
         beta = np.asarray(beta, float)
         if not self.logic_ok(beta):
             return QPResult(Status.INFEASIBLE)
+        self.solved += 1
         x = np.empty(self.miqp.n)
         x[self.b] = beta
         if self.model is None:
@@ -259,8 +282,11 @@ class FixedBinaryQP:
         shift = self._Ab_rows @ beta
         self._bu[self._nc:] = self._ubA_d - shift
         self._bl[self._nc:] = self._lbA_d - shift
-        self.model.update(f=self._fc + self._Hcb @ beta, bupper=self._bu, blower=self._bl)
+        f = self._fc + self._Hcb @ beta
+        self.model.update(f=f, bupper=self._bu, blower=self._bl)
         xc, _, exitflag, _ = self.model.solve()
+        if exitflag < 0 and exitflag != EXIT_INFEASIBLE:
+            xc, exitflag = self._cold(f)
         if exitflag == EXIT_INFEASIBLE:
             return QPResult(Status.INFEASIBLE, exitflag=exitflag)
         if exitflag not in (EXIT_OPTIMAL, EXIT_SOFT_OPTIMAL, EXIT_OPTIMAL_INEXACT):

@@ -5,17 +5,15 @@ the admissible prefixes; its leaves are the admissible assignments with that pre
 Sorting the assignments lexicographically by group makes every node a contiguous range
 of rows, so the tree needs no explicit links.
 
-:class:`NodeQP` solves, on one DAQP workspace (set up once, only bounds change):
+:class:`NodeQP` solves, on one DAQP workspace (set up once, only bounds change), the
+*relaxation* of a node — fixed binaries at their values, the others relaxed to [0, 1] —
+whose optimum is a valid lower bound on every leaf below it.  (Leaves, every binary
+fixed, are solved on the smaller continuous QP, :class:`~toolbox.backends._qp.
+FixedBinaryQP`.)
 
-* the *relaxation* of a node — fixed binaries at their values, the others relaxed to
-  [0, 1] — whose optimum is a valid lower bound on every leaf below it;
-* the *leaf* QP — every binary fixed — whose optimum is the exact cost of that
-  assignment.
-
-The Hessian gets ``eps/2 (x^2 - x)`` on each binary: zero at 0 and 1 (leaf costs are
-exact) and non-positive on [0, 1] (relaxation bounds stay valid).  Remaining singular
-directions are left to DAQP's proximal iterations, which are exact for a QP without
-binary constraints.
+The Hessian gets ``eps/2 (x^2 - x)`` on each binary, non-positive on [0, 1], so the
+relaxation bound stays valid.  Remaining singular directions are left to DAQP's
+proximal iterations, which are exact for a QP without binary constraints.
 """
 
 from __future__ import annotations
@@ -24,7 +22,6 @@ import daqp
 import numpy as np
 
 from ..miqp import MIQP
-from ..solution import Status
 from . import _qp
 
 #: Curvature added on binaries, relative to the largest diagonal entry of H.
@@ -78,7 +75,7 @@ class StageTree:
 
 
 class NodeQP:
-    """Relaxation and leaf QPs of an MIQP on one DAQP workspace.
+    """Relaxation QPs of the nodes of the stage tree, on one DAQP workspace.
 
     Parameters
     ----------
@@ -110,12 +107,19 @@ class NodeQP:
         self._bu0 = _qp.to_daqp_bounds(np.concatenate([ubx, ubA]))
         self._bl0 = _qp.to_daqp_bounds(np.concatenate([lbx, lbA]))
         self._bu, self._bl = self._bu0.copy(), self._bl0.copy()
-        self.model = daqp.Model()
-        if settings:
-            self.model.settings = dict(settings)
-        self._flag, _ = self.model.setup(np.ascontiguousarray(H), f, A, self._bu0.copy(),
-                                         self._bl0.copy(), sense)
+        self._settings = dict(settings or {})
+        self._data = (np.ascontiguousarray(H), f, A, sense)
+        self._setup()
         self.solved = 0
+
+    def _setup(self) -> None:
+        """(Re)build the DAQP workspace (also after a failure, to drop its state)."""
+        H, f, A, sense = self._data
+        self.model = daqp.Model()
+        if self._settings:
+            self.model.settings = self._settings
+        self._flag, _ = self.model.setup(H, f.copy(), A, self._bu0.copy(), self._bl0.copy(),
+                                         sense.copy())
 
     def _solve(self, positions: np.ndarray, values: np.ndarray) -> tuple[int, np.ndarray]:
         idx = self.miqp.binary[positions]
@@ -137,21 +141,7 @@ class NodeQP:
         if exitflag == _qp.EXIT_INFEASIBLE:
             return np.inf
         if exitflag != _qp.EXIT_OPTIMAL:
-            return -np.inf
+            if exitflag < 0:
+                self._setup()              # drop the failed working set
+            return -np.inf                 # no bound: the subtree is explored
         return float(0.5 * x @ self.H @ x + self.f @ x + self.miqp.c)
-
-    def leaf(self, beta: np.ndarray) -> _qp.QPResult:
-        """Exact QP of one assignment (binaries in the order of ``miqp.binary``)."""
-        if self._flag < 0:
-            return _qp.QPResult(Status.SOLVER_ERROR, exitflag=int(self._flag))
-        exitflag, x = self._solve(np.arange(beta.size), beta)
-        if exitflag == _qp.EXIT_INFEASIBLE:
-            return _qp.QPResult(Status.INFEASIBLE, exitflag=exitflag)
-        if exitflag not in (_qp.EXIT_OPTIMAL, _qp.EXIT_SOFT_OPTIMAL,
-                            _qp.EXIT_OPTIMAL_INEXACT):
-            return _qp.QPResult(Status.SOLVER_ERROR, exitflag=exitflag)
-        x = x.copy()
-        x[self.miqp.binary] = beta
-        if exitflag != _qp.EXIT_OPTIMAL and not _qp.feasible(self.miqp, x):
-            return _qp.QPResult(Status.SOLVER_ERROR, exitflag=exitflag)
-        return _qp.QPResult(Status.OPTIMAL, x, self.miqp.objective(x), exitflag)

@@ -37,6 +37,11 @@ DEFAULT_OPTIONS = {
     "cutoff_decr": 1e-9,
     "allowable_gap": 0.0, "allowable_fraction_gap": 0.0,
 }
+#: Tried in turn when Bonmin stops with "Uncaught error in Bonmin": seen during
+#: branching on degenerate problems with Ipopt's default treatment of fixed variables
+#: (each variant also failed on some problem the others solved).
+RETRY_OPTIONS = ({}, {"fixed_variable_treatment": "make_constraint"},
+                 {"fixed_variable_treatment": "relax_bounds"})
 _NLP_LINE = re.compile(r"^NLP0014I", re.MULTILINE)
 
 
@@ -106,20 +111,26 @@ def solve(miqp: MIQP, *, time_limit: float | None = None,
         x0 = guess.x
     else:
         x0 = np.clip(np.zeros(miqp.n), lbx, ubx)
-    log = io.StringIO()
-    with contextlib.redirect_stdout(log):
-        try:
-            solver = ca.nlpsol("miqp_bonmin", "bonmin", _nlp(miqp),
-                               {"discrete": discrete.tolist(), "print_time": False,
-                                "bonmin": bon})
-        except RuntimeError as exc:
-            raise BackendError(f"bonmin backend: CasADi refused the options {options}: "
-                               f"{str(exc).strip()[-300:]}") from exc
-        try:
-            out = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=miqp.lbA, ubg=miqp.ubA)
-        except RuntimeError as exc:
+    for k, extra in enumerate(RETRY_OPTIONS):
+        log = io.StringIO()
+        with contextlib.redirect_stdout(log):
+            try:
+                solver = ca.nlpsol("miqp_bonmin", "bonmin", _nlp(miqp),
+                                   {"discrete": discrete.tolist(), "print_time": False,
+                                    "bonmin": {**bon, **extra}})
+            except RuntimeError as exc:
+                raise BackendError(f"bonmin backend: CasADi refused the options {options}: "
+                                   f"{str(exc).strip()[-300:]}") from exc
+            try:
+                out = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=miqp.lbA, ubg=miqp.ubA)
+                break
+            except RuntimeError as exc:
+                error = str(exc).strip()[-300:]
+        if k + 1 == len(RETRY_OPTIONS) or deadline.expired():
             return make_solution(miqp, Status.SOLVER_ERROR, backend=NAME,
-                                 message=f"bonmin failed: {str(exc).strip()[-300:]}")
+                                 message=f"bonmin failed ({k + 1} attempts): {error}")
+        if time_limit is not None:
+            bon["time_limit"] = max(deadline.remaining(), 1e-3)
     stats = solver.stats()
     nodes = len(_NLP_LINE.findall(log.getvalue()))
     ret = str(stats.get("return_status", "Unknown"))

@@ -1,8 +1,8 @@
 """DAQP backend: the branch and bound of the standalone ``daqp`` package (0.11+).
 
 Binaries are simple bounds with DAQP's binary flag (sense 16, bounds exactly [0, 1]);
-equality rows get sense 5.  DAQP needs a strictly convex Hessian, so :func:`convexify`
-builds one that keeps the answer exact:
+equality rows get sense 5.  DAQP needs a strictly convex Hessian, so
+:func:`~toolbox.backends._convexify.convexify` builds one that keeps the answer exact:
 
 * on a binary, ``eps/2 (x^2 - x)`` is zero at 0 and 1: adding it changes no integer
   point's cost (and only loosens the relaxation by ``eps/8``);
@@ -17,14 +17,22 @@ fixed).  Otherwise â€” continuous regularisation, or an exit flag other than 1 â
 continuous part is re-solved exactly with the original Hessian for the pattern found
 (:class:`~toolbox.backends._qp.FixedBinaryQP`).  The reported cost is always that of the
 original MIQP.  ``eps_prox > 0`` silently turns DAQP's branch and bound off, so it is
-refused.  DAQP checks its ``time_limit`` inside node QPs and every 32 nodes, so a solve
-can overrun a tight limit by a few node solves.
+refused.
+
+DAQP can cycle on degenerate, very singular problems (e.g. the sparse formulation, with
+states as variables).  A failed search is retried with stronger regularisation, then
+with DAQP's own (:data:`_ATTEMPTS`); if all fail, the exact ``enumeration`` backend
+answers when the problem is small enough (``fallback=True``), and the message says so.
+
+DAQP checks its ``time_limit`` inside node QPs and every 32 nodes, so a solve can
+overrun a tight limit by a few node solves.
 """
 
 from __future__ import annotations
 
 import functools
 import importlib.metadata
+from dataclasses import replace
 
 import daqp
 import numpy as np
@@ -33,15 +41,10 @@ from ..errors import BackendError
 from ..miqp import MIQP
 from ..solution import Solution, Status
 from . import _qp
+from ._convexify import BINARY_EPS, CONTINUOUS_EPS, convexify
 from ._qp import Deadline, FixedBinaryQP, make_solution
 
 NAME = "daqp"
-#: Curvature added on binaries, relative to the largest diagonal entry of H.
-BINARY_EPS = 1e-6
-#: Proximal weight on continuous zero-curvature columns, relative, times 1/width^2.
-CONTINUOUS_EPS = 1e-7
-#: Eigenvalues below this (relative) count as zero curvature.
-CURVATURE_TOL = 1e-9
 
 
 def is_available() -> tuple[bool, str]:
@@ -81,75 +84,14 @@ def daqp_settings(options: dict) -> dict:
     return dict(options)
 
 
-def convexify(miqp: MIQP, free: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-    """A strictly convex Hessian and gradient with the same integer-point costs.
-
-    Parameters
-    ----------
-    miqp : MIQP
-        The problem.
-    free : numpy.ndarray of int
-        Indices (into the variables) of the binaries that are branched on.
-
-    Returns
-    -------
-    H, f : numpy.ndarray
-        Regularised cost ``0.5 x'Hx + f'x``.
-    bias : float
-        Upper bound on how much the continuous regularisation can raise the cost of any
-        feasible point (``inf`` if a regularised column is unbounded); 0 when only
-        binaries needed curvature.
-    """
-    H, f = miqp.H.copy(), miqp.f.copy()
-    scale = max(1.0, float(np.abs(np.diag(H)).max(initial=0.0)))
-    eps_b = BINARY_EPS * scale
-    H[free, free] += eps_b
-    f[free] -= 0.5 * eps_b
-    try:                                  # fast path: already strictly convex
-        np.linalg.cholesky(H - CURVATURE_TOL * scale * np.eye(miqp.n))
-        return H, f, 0.0
-    except np.linalg.LinAlgError:
-        pass
-    w, V = np.linalg.eigh(H)
-    flat = w < CURVATURE_TOL * scale
-    if not np.any(flat):
-        return H, f, 0.0
-    weight = np.sum(V[:, flat] ** 2, axis=1)
-    cont = np.zeros(miqp.n, bool)
-    cont[miqp.continuous] = True
-    cols = np.flatnonzero(cont & (weight > 1e-8))
-    if cols.size == 0:
-        cols = miqp.continuous
-    bias = 0.0
-    for j in cols:
-        lb, ub = float(miqp.lbx[j]), float(miqp.ubx[j])
-        eps = CONTINUOUS_EPS * scale
-        if lb == ub:                      # a fixed column: the term is the constant 0
-            centre = lb
-        elif np.isfinite(lb) and np.isfinite(ub):
-            width, centre = ub - lb, 0.5 * (lb + ub)
-            eps /= max(width**2, 1e-6)
-            bias += eps * width**2 / 8.0
-        else:                             # half-open or free: no bound on the bias
-            centre = lb if np.isfinite(lb) else (ub if np.isfinite(ub) else 0.0)
-            bias = np.inf
-        H[j, j] += eps
-        f[j] -= eps * centre
-    if np.linalg.eigvalsh(H).min() < CURVATURE_TOL * scale:
-        # Curvature still missing in directions mixing many columns: use every column.
-        rest = np.setdiff1d(miqp.continuous, cols)
-        H[rest, rest] += CONTINUOUS_EPS * scale
-        bias = np.inf if rest.size else bias
-    return H, f, bias
-
-
 def _limit_status(incumbent: _qp.QPResult | None) -> Status:
     return Status.TIME_LIMIT_FEASIBLE if incumbent is not None else \
         Status.TIME_LIMIT_NO_INCUMBENT
 
 
 def solve(miqp: MIQP, *, time_limit: float | None = None,
-          warm_start: np.ndarray | None = None, **options) -> Solution:
+          warm_start: np.ndarray | None = None, fallback: bool = True,
+          **options) -> Solution:
     """Solve ``miqp`` with DAQP's branch and bound.
 
     Parameters
@@ -161,6 +103,9 @@ def solve(miqp: MIQP, *, time_limit: float | None = None,
     warm_start : numpy.ndarray, optional
         Guess of the binaries (order of ``miqp.binary``); if its continuous QP is
         feasible, it is handed to DAQP as the first incumbent.
+    fallback : bool
+        When every variant of the search fails (DAQP cycling on a degenerate problem),
+        answer with the exact ``enumeration`` backend if the problem is small enough.
     **options
         DAQP settings, e.g. ``iter_limit`` (per node QP), ``primal_tol``,
         ``rel_subopt`` / ``abs_subopt`` (accepted suboptimality of the search).
@@ -191,7 +136,6 @@ def solve(miqp: MIQP, *, time_limit: float | None = None,
                              None if incumbent is None else incumbent.x, backend=NAME,
                              message="time limit reached before branch and bound")
 
-    H, f, bias = convexify(miqp, free)
     keep = ~_qp.zero_rows(miqp)
     A = np.ascontiguousarray(miqp.A[keep])
     lbx, ubx = miqp.lbx.copy(), miqp.ubx.copy()
@@ -201,27 +145,36 @@ def solve(miqp: MIQP, *, time_limit: float | None = None,
     sense[: miqp.n][lbx == ubx] = _qp.SENSE_EQUALITY
     sense[free] = _qp.SENSE_BINARY
     sense[miqp.n:][lbA == ubA] = _qp.SENSE_EQUALITY
-    if time_limit is not None:
-        settings["time_limit"] = max(deadline.remaining(), 1e-9)
+    bounds = (_qp.to_daqp_bounds(np.concatenate([ubx, ubA])),
+              _qp.to_daqp_bounds(np.concatenate([lbx, lbA])))
+    start = None if incumbent is None else incumbent.x
 
-    model = daqp.Model()
-    if settings:
-        model.settings = settings
-    flag, _ = model.setup(np.ascontiguousarray(H), f, A,
-                          _qp.to_daqp_bounds(np.concatenate([ubx, ubA])),
-                          _qp.to_daqp_bounds(np.concatenate([lbx, lbA])), sense,
-                          primal_start=None if incumbent is None else incumbent.x)
-    if flag < 0:
-        return make_solution(miqp, Status.SOLVER_ERROR, backend=NAME,
-                             message=f"DAQP setup failed: {_qp.daqp_exit_text(flag)}")
-    x, _, exitflag, info = model.solve()
-    nodes = int(info.get("nodes", 0))
+    # DAQP can cycle on degenerate (very singular) problems: retry a failed search with
+    # stronger regularisation, then with DAQP's own, before giving up.
+    retry = set(_RETRY_EXITS) | ({_qp.EXIT_ITERLIMIT} if "iter_limit" not in settings else
+                                 set())
+    nodes, tried = 0, []
+    for binary_eps, continuous_eps, extra in _ATTEMPTS:
+        if binary_eps is None:             # DAQP regularises singular directions itself
+            H, f, bias = miqp.H, miqp.f, None
+        else:
+            H, f, bias = convexify(miqp, free, binary_eps, continuous_eps)
+        if time_limit is not None:
+            settings["time_limit"] = max(deadline.remaining(), 1e-9)
+        x, exitflag, count = _branch_and_bound(H, f, A, bounds, sense,
+                                               {**extra, **settings}, start)
+        nodes += count
+        tried.append(exitflag)
+        if exitflag not in retry or deadline.expired():
+            break
     text = _qp.daqp_exit_text(exitflag)
+    if len(tried) > 1:
+        text += f" after {len(tried)} attempts (exit flags {tried})"
 
     if exitflag in (_qp.EXIT_OPTIMAL, _qp.EXIT_SOFT_OPTIMAL, _qp.EXIT_OPTIMAL_INEXACT,
                     _qp.EXIT_FEASIBLE):
         leaf = None
-        if exitflag == _qp.EXIT_OPTIMAL and bias == 0.0:
+        if exitflag == _qp.EXIT_OPTIMAL and bias is not None and bias == 0.0:
             # Only the binaries were regularised, by a term that is constant once they
             # are fixed: the leaf's x already solves its pattern's QP exactly.
             leaf = _exact_leaf(miqp, x, lo, hi)
@@ -235,9 +188,13 @@ def solve(miqp: MIQP, *, time_limit: float | None = None,
                                  "continuous point; tighten primal_tol")
         status = Status.TIME_LIMIT_FEASIBLE if exitflag == _qp.EXIT_FEASIBLE else \
             Status.OPTIMAL
-        if status is Status.OPTIMAL and bias > 1e-9 * max(1.0, abs(found.cost)):
-            text += (f"; zero-curvature continuous columns were regularised, the cost may "
-                     f"exceed the optimum by up to {bias:.3g}")
+        if status is Status.OPTIMAL and bias is None:
+            text += ("; solved with DAQP's own regularisation of the singular directions, "
+                     "the choice of binaries is exact up to that regularisation")
+        elif status is Status.OPTIMAL and bias > 1e-9 * max(1.0, abs(found.cost)):
+            text += "; zero-curvature continuous columns were regularised, so the cost may "
+            text += (f"exceed the optimum by up to {bias:.3g}" if np.isfinite(bias) else
+                     "exceed the optimum slightly (a regularised column is unbounded)")
         return make_solution(miqp, status, found.x, nodes=nodes, backend=NAME, message=text)
     if exitflag == _qp.EXIT_INFEASIBLE:
         if incumbent is not None:
@@ -250,6 +207,10 @@ def solve(miqp: MIQP, *, time_limit: float | None = None,
         return make_solution(miqp, _limit_status(incumbent),
                              None if incumbent is None else incumbent.x, nodes=nodes,
                              backend=NAME, message=text + hint)
+    if fallback and exitflag in retry and not deadline.expired():
+        rescue = _enumerate(miqp, deadline, warm_start, text)
+        if rescue is not None:
+            return replace(rescue, nodes=rescue.nodes + nodes)
     hints = {
         _qp.EXIT_UNBOUNDED: "; give the continuous variables finite bounds",
         _qp.EXIT_NONCONVEX: "; H must be positive semidefinite",
@@ -258,6 +219,47 @@ def solve(miqp: MIQP, *, time_limit: float | None = None,
     }
     return make_solution(miqp, Status.SOLVER_ERROR, nodes=nodes, backend=NAME,
                          message=text + hints.get(exitflag, ""))
+
+
+def _enumerate(miqp: MIQP, deadline: Deadline, warm_start: np.ndarray | None,
+               why: str) -> Solution | None:
+    """The exact enumeration's answer after DAQP failed, or ``None`` if it has none."""
+    from . import enumeration
+
+    try:
+        sol = enumeration.solve(miqp, warm_start=warm_start,
+                                time_limit=None if deadline.time_limit is None else
+                                max(deadline.remaining(), 1e-9))
+    except BackendError:                   # too many assignments to enumerate
+        return None
+    if sol.status is Status.SOLVER_ERROR:
+        return None
+    return replace(sol, backend=NAME,
+                   message=f"{why}; answered by exact enumeration: {sol.message}")
+
+
+#: Regularisations tried in turn: (binary eps, continuous eps, DAQP settings); ``None``
+#: leaves the singular directions to DAQP's own proximal regularisation.
+_ATTEMPTS = ((BINARY_EPS, CONTINUOUS_EPS, {}), (1e-4, 1e-5, {}),
+             (None, None, {"pivot_tol": 1e-6}), (1e-2, 1e-3, {}))
+#: Exit flags of a failed search worth retrying with another variant.
+_RETRY_EXITS = (_qp.EXIT_CYCLE, _qp.EXIT_UNBOUNDED, _qp.EXIT_NONCONVEX,
+                _qp.EXIT_OVERDETERMINED_INITIAL, _qp.EXIT_UNSUPPORTED)
+
+
+def _branch_and_bound(H: np.ndarray, f: np.ndarray, A: np.ndarray,
+                      bounds: tuple[np.ndarray, np.ndarray], sense: np.ndarray,
+                      settings: dict, start: np.ndarray | None) -> tuple[np.ndarray, int, int]:
+    """One DAQP branch-and-bound run; returns ``(x, exitflag, nodes)``."""
+    model = daqp.Model()
+    if settings:
+        model.settings = settings
+    flag, _ = model.setup(np.ascontiguousarray(H), np.array(f, float), A, bounds[0].copy(),
+                          bounds[1].copy(), sense.copy(), primal_start=start)
+    if flag < 0:
+        return np.zeros(H.shape[0]), int(flag), 0
+    x, _, exitflag, info = model.solve()
+    return x, int(exitflag), int(info.get("nodes", 0))
 
 
 def _exact_leaf(miqp: MIQP, x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> _qp.QPResult:

@@ -28,7 +28,7 @@ from ..solution import Solution, Status
 from . import _qp
 from ._assignments import admissible_assignments, binary_groups
 from ._bounds import EqualityRelaxation
-from ._qp import Deadline, QPResult, make_solution
+from ._qp import Deadline, FixedBinaryQP, QPResult, make_solution
 from ._stage_tree import NodeQP, StageTree
 
 NAME = "enumeration"
@@ -48,10 +48,16 @@ class _TimeUp(Exception):
 class _Search:
     """Depth-first search over the stage tree, keeping the incumbent."""
 
-    def __init__(self, tree: StageTree, qp: NodeQP, deadline: Deadline) -> None:
-        self.tree, self.qp, self.deadline = tree, qp, deadline
+    def __init__(self, tree: StageTree, relax: NodeQP | None, leaves: FixedBinaryQP,
+                 deadline: Deadline) -> None:
+        self.tree, self.relax, self.leaves, self.deadline = tree, relax, leaves, deadline
         self.best: QPResult | None = None
         self.errors = 0
+
+    @property
+    def qps(self) -> int:
+        """QPs solved: relaxations and leaves."""
+        return self.leaves.solved + (self.relax.solved if self.relax else 0)
 
     def _margin(self) -> float:
         return np.inf if self.best is None else \
@@ -69,7 +75,7 @@ class _Search:
 
     def leaf(self, row: int) -> None:
         self._check_time()
-        self.offer(self.qp.leaf(self.tree.B[row]))
+        self.offer(self.leaves.solve(self.tree.B[row]))
 
     def node(self, depth: int, start: int, end: int) -> None:
         """Explore the node ``[start, end)`` at ``depth`` (its bound already checked)."""
@@ -86,7 +92,7 @@ class _Search:
         for k in range(s.size):
             if bound[k] < self._margin():
                 self._check_time()
-                bound[k] = max(bound[k], self.qp.relaxation(cols, tree.B[s[k], cols]))
+                bound[k] = max(bound[k], self.relax.relaxation(cols, tree.B[s[k], cols]))
         for k in np.argsort(bound, kind="stable"):
             if bound[k] >= self._margin():
                 return
@@ -134,13 +140,14 @@ def solve(miqp: MIQP, *, time_limit: float | None = None,
     lower = EqualityRelaxation(miqp).lower_bounds(B) if prune else \
         np.full(B.shape[0], -np.inf)
     tree = StageTree(B, binary_groups(miqp), lower)
-    qp = NodeQP(miqp, lo, hi, options)
-    search = _Search(tree, qp, deadline)
+    relax = NodeQP(miqp, lo, hi, options) if prune and tree.depth else None
+    leaves = FixedBinaryQP(miqp, options)
+    search = _Search(tree, relax, leaves, deadline)
 
     if warm_start is not None:            # always evaluated: the time limit's incumbent
         ws = np.rint(np.asarray(warm_start, float).reshape(-1))
         if np.any(np.all(B == ws, axis=1)):
-            search.offer(qp.leaf(ws))
+            search.offer(leaves.solve(ws))
     try:
         if not prune:
             for row in range(tree.B.shape[0]):
@@ -149,23 +156,23 @@ def solve(miqp: MIQP, *, time_limit: float | None = None,
             search.leaf(0)
         else:
             search._check_time()
-            root = qp.relaxation(np.zeros(0, int), np.zeros(0))
+            root = relax.relaxation(np.zeros(0, int), np.zeros(0))
             if root < search._margin():
                 search.node(0, 0, tree.B.shape[0])
     except _TimeUp:
         best = search.best
         return make_solution(miqp, Status.TIME_LIMIT_FEASIBLE if best else
                              Status.TIME_LIMIT_NO_INCUMBENT, None if best is None else best.x,
-                             nodes=qp.solved, backend=NAME,
-                             message=f"time limit reached after {qp.solved} QPs")
+                             nodes=search.qps, backend=NAME,
+                             message=f"time limit reached after {search.qps} QPs")
     total = B.shape[0]
     if search.errors:
-        return make_solution(miqp, Status.SOLVER_ERROR, nodes=qp.solved, backend=NAME,
+        return make_solution(miqp, Status.SOLVER_ERROR, nodes=search.qps, backend=NAME,
                              message=f"DAQP failed on {search.errors} QPs, so optimality "
                              "is not proven; check that H is positive semidefinite and "
                              "the continuous variables are bounded")
     if search.best is None:
-        return make_solution(miqp, Status.INFEASIBLE, nodes=qp.solved, backend=NAME,
+        return make_solution(miqp, Status.INFEASIBLE, nodes=search.qps, backend=NAME,
                              message=f"none of the {total} admissible assignments is feasible")
-    return make_solution(miqp, Status.OPTIMAL, search.best.x, nodes=qp.solved, backend=NAME,
-                         message=f"{qp.solved} QPs for {total} admissible assignments")
+    return make_solution(miqp, Status.OPTIMAL, search.best.x, nodes=search.qps, backend=NAME,
+                         message=f"{search.qps} QPs for {total} admissible assignments")
