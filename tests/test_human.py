@@ -190,7 +190,7 @@ def _spec(name: str = "paper") -> dict:
      r"arms.right\[1\]: right hand target .* m from the shoulder"),
     (lambda s: s["arms"]["right"][1].update(time=1.6), r"acceleration reaches|speed reaches"),
     (lambda s: s["arms"]["left"][0].update(target=[0.4, 0, 0.2]), r"exactly one of"),
-    (lambda s: s["arms"]["left"].__setitem__(1, {"time": 18.5, "joints": [0, 0, 0, 3.0]}),
+    (lambda s: s["arms"]["left"].__setitem__(1, {"time": 14.0, "joints": [0, 0, 0, 3.0]}),
      r"elbow_flexion = 3.000 rad is outside the human range"),
     (lambda s: s["torso"][1].update(pitch=1.5), r"torso\[1\].pitch = 1.5 rad is outside"),
     (lambda s: s["pelvis"][2].update(xy=[0.6, 0.15]), r"inside the table footprint"),
@@ -207,11 +207,11 @@ def test_invalid_scenarios_are_rejected_with_a_clear_message(edit, match):
 
 def test_joint_keyframes_by_name_are_accepted():
     spec = _spec()
-    spec["arms"]["left"][1] = {"time": 18.5, "joints": {
+    spec["arms"]["left"][1] = {"time": 14.0, "joints": {
         "shoulder_flexion": 0.8, "shoulder_abduction": 0.1, "shoulder_rotation": 0.0,
         "elbow_flexion": 1.2}}
     sc = scenario_from_dict(spec)
-    q, _ = sc.pose(18.5)
+    q, _ = sc.pose(14.0)
     np.testing.assert_allclose(q[4:8], [0.8, 0.1, 0.0, 1.2])
 
 

@@ -11,17 +11,27 @@ import sys
 
 from .errors import ModelError
 
-#: command -> "module:function" taking the remaining argv and returning an exit code
+#: command -> "module:function" taking the remaining argv and returning an exit code;
+#: filled from the ``hmpc.commands`` entry points of installed packages
 COMMANDS: dict[str, str] = {}
+GROUP = "hmpc.commands"
+
+
+def _discover() -> dict[str, str]:
+    from importlib.metadata import entry_points
+
+    found = {ep.name: ep.value for ep in entry_points(group=GROUP)}
+    return {**found, **COMMANDS}
 
 
 def dispatch(command: str, argv: list[str]) -> int:
     """Run an extension command."""
-    if command not in COMMANDS:
-        known = ["solve", "simulate", "inspect", "backends", *sorted(COMMANDS)]
+    commands = _discover()
+    if command not in commands:
+        known = ["solve", "simulate", "inspect", "backends", *sorted(commands)]
         print(f"hmpc: unknown command {command!r}; known: {', '.join(known)}", file=sys.stderr)
         return 2
-    module, func = COMMANDS[command].split(":")
+    module, func = commands[command].split(":")
     try:
         fn = getattr(importlib.import_module(module), func)
     except ImportError as err:

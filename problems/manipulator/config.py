@@ -28,6 +28,9 @@ class ControllerConfig:
         hard acceleration of 6 rad/s^2 on four joints cost 0.14, a tenth of one hard step.
     w_switch : float
         Weight of the switching (chattering) penalty (paper: 1).
+    w_qd, w_qd_terminal : float
+        Weights of ``||qd||^2`` at every stage and at the end of the horizon, (rad/s)^-2
+        (not in the paper; 0 keeps its cost).
     w_slack : float
         Price per metre of missing clearance in the recovery problem (solved only when
         the hard safety rows admit no solution).
@@ -40,8 +43,10 @@ class ControllerConfig:
         Safety rows per stage (the closest pairs first).
     v_task_scale, a_task_scale : float
         Fraction of the robot's velocity and acceleration limits given to the trajectory
-        generator for the nominal task (a collaborative speed); safety actions (hard
-        acceleration, braking) may use the full limits.
+        generator for the nominal task (a collaborative speed: 0.03 of YuMi's 3.14 rad/s
+        makes each half of the pick and place take about 5 s, as the nominal stretches of
+        the paper's Figs. 3 and 4); safety actions (hard acceleration, braking) may use
+        the full limits.
     dodge_scale : float
         Fraction of the limits for the soft dodge trajectory.
     j_max : float
@@ -83,11 +88,13 @@ class ControllerConfig:
     w_f: float = 1e-3
     w_switch: float = 1.0
     w_slack: float = 1e3
+    w_qd: float = 0.0
+    w_qd_terminal: float = 0.0
     d_min: float = 0.05
     pair_cutoff: float = 0.6
     max_pairs: int = 10
-    v_task_scale: float = 0.1
-    a_task_scale: float = 0.25
+    v_task_scale: float = 0.03
+    a_task_scale: float = 0.05
     dodge_scale: float = 0.25
     j_max: float = float("inf")
     csf_gain: float = 0.05
@@ -112,7 +119,8 @@ class ControllerConfig:
             if not getattr(self, name) > 0:
                 raise ModelError(f"ControllerConfig.{name} must be > 0, got "
                                  f"{getattr(self, name)!r}")
-        for name in ("w_soft", "w_hard", "w_f", "w_switch", "w_slack", "d_min", "csf_gain"):
+        for name in ("w_soft", "w_hard", "w_f", "w_switch", "w_slack", "d_min", "csf_gain",
+                     "w_qd", "w_qd_terminal"):
             if not getattr(self, name) >= 0:
                 raise ModelError(f"ControllerConfig.{name} must be >= 0, got "
                                  f"{getattr(self, name)!r}")

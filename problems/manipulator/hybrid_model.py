@@ -68,6 +68,8 @@ def manipulator_cost(s: HybridSystem, cfg: ControllerConfig) -> Cost:
     cost = Cost().track(q, cfg.w_q, ref=q_f, terminal_weight=cfg.w_q)
     cost.track(v["d1"].sym, cfg.w_soft).track(v["d2"].sym, cfg.w_hard)
     cost.track(v["f"].sym, cfg.w_f)
+    if cfg.w_qd > 0 or cfg.w_qd_terminal > 0:
+        cost.track(v["qd"].sym, cfg.w_qd, terminal_weight=cfg.w_qd_terminal)
     if cfg.w_switch > 0:
         cost.switch_penalty(v["d1"].sym, cfg.w_switch).switch_penalty(v["d2"].sym, cfg.w_switch)
     if "slack" in v:

@@ -1,0 +1,146 @@
+"""``hmpc run manipulator`` and ``hmpc compare manipulator``.
+
+    hmpc run manipulator --scenario paper --controller hybrid --out DIR
+        [--robot yumi_left|panda|ur5|FILE.urdf] [--actuated j1,j2,...] [--backend daqp]
+        [--scenario FILE.json] [--seed S] [--t-max 90] [--set name=value ...]
+    hmpc compare manipulator --scenario paper --out DIR [--controllers hybrid,baseline,...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from toolbox.errors import HybridError, ModelError
+
+from .config import ControllerConfig
+from .controllers import CONTROLLERS
+
+#: the paper's Table I and task times (Casalino, Rocco, Prandini, Section III)
+PAPER_TABLE = {
+    "hybrid": {"task_time_s": 30.5, "mode_fraction": {"nominal": 0.315, "soft": 0.142,
+                                                      "hard": 0.542}},
+    "baseline": {"task_time_s": 34.2, "mode_fraction": {"nominal": 0.435,
+                                                        "avoidance": 0.565}},
+}
+
+
+def _parser(prog: str, compare: bool) -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n")[0])
+    p.add_argument("problem", choices=["manipulator"], help="the problem (manipulator)")
+    p.add_argument("--scenario", default="paper",
+                   help="library scenario name (paper, pass_by, repeated_reach) or a JSON file")
+    p.add_argument("--seed", type=int, default=None,
+                   help="use the seeded random scenario generator instead of --scenario")
+    p.add_argument("--robot", default="yumi_left", help="yumi_left, panda, ur5 or a URDF path")
+    p.add_argument("--actuated", default=None, help="comma-separated actuated joints")
+    p.add_argument("--backend", default="daqp", help="MIQP backend of the hybrid controller")
+    p.add_argument("--t-max", type=float, default=90.0, help="simulated time limit, s")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="override a controller setting (see ControllerConfig), repeatable")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--quiet", action="store_true", help="no progress line")
+    if compare:
+        p.add_argument("--controllers", default="hybrid,baseline,ssm,nominal")
+    else:
+        p.add_argument("--controller", default="hybrid", choices=sorted(CONTROLLERS))
+    return p
+
+
+def _config(args) -> ControllerConfig:
+    changes = {}
+    for item in args.set:
+        if "=" not in item:
+            raise ModelError(f"--set expects NAME=VALUE, got {item!r}")
+        name, value = item.split("=", 1)
+        try:
+            changes[name] = json.loads(value)
+        except json.JSONDecodeError:
+            changes[name] = value
+    return ControllerConfig(backend=args.backend).with_(**changes)
+
+
+def _setup(args):
+    from robots import load_robot
+    from robots.human import load_scenario, random_scenario
+
+    actuated = args.actuated.split(",") if args.actuated else None
+    robot = load_robot(args.robot, actuated)
+    scenario = random_scenario(args.seed) if args.seed is not None else \
+        load_scenario(args.scenario)
+    return robot, scenario, _config(args)
+
+
+def _one(robot, scenario, controller: str, cfg, args, out: Path) -> dict:
+    from .plots import save_figures
+    from .run import run, save
+
+    metrics, log = run(robot, scenario, controller, cfg, t_max=args.t_max,
+                       progress=not args.quiet)
+    save(out, metrics, log)
+    save_figures(out, log, metrics, list(robot.actuated))
+    return metrics
+
+
+def run_command(argv: list[str]) -> int:
+    """``hmpc run manipulator ...``"""
+    args = _parser("hmpc run", compare=False).parse_args(argv)
+    try:
+        robot, scenario, cfg = _setup(args)
+        out = Path(args.out)
+        m = _one(robot, scenario, args.controller, cfg, args, out)
+    except HybridError as err:
+        print(f"hmpc run: error: {err}", file=sys.stderr)
+        return 2
+    print(json.dumps({k: m[k] for k in ("controller", "robot", "scenario", "completed",
+                                         "task_time_s", "contacts", "min_distance_m",
+                                         "fallbacks")}, indent=2))
+    print(f"wrote {out}/metrics.json, trajectory.npz, joints.png, modes.png, distance.png, "
+          "solve_times.png")
+    return 0
+
+
+def compare_command(argv: list[str]) -> int:
+    """``hmpc compare manipulator ...``: all controllers, and the paper's Table I beside."""
+    args = _parser("hmpc compare", compare=True).parse_args(argv)
+    try:
+        robot, scenario, cfg = _setup(args)
+        names = [c for c in args.controllers.split(",") if c]
+        unknown = set(names) - set(CONTROLLERS)
+        if unknown:
+            raise ModelError(f"unknown controller(s) {sorted(unknown)}; use {sorted(CONTROLLERS)}")
+        out = Path(args.out)
+        results = {c: _one(robot, scenario, c, cfg, args, out / c) for c in names}
+    except HybridError as err:
+        print(f"hmpc compare: error: {err}", file=sys.stderr)
+        return 2
+    table = comparison_table(results)
+    (out / "comparison.json").write_text(json.dumps({"ours": results, "paper": PAPER_TABLE},
+                                                    indent=2))
+    (out / "comparison.md").write_text(table)
+    print(table)
+    print(f"wrote {out}/comparison.md, comparison.json and one folder per controller")
+    return 0
+
+
+def comparison_table(results: dict) -> str:
+    """Markdown: our figures per controller beside the paper's Table I."""
+    lines = ["| controller | task time (s) | completed | contacts | min distance (m) | "
+             "time below S_p (s) | mode fractions | fallbacks | step ms (median / p99) | "
+             "paper: task time, modes |", "|" + "---|" * 10]
+    ref = results.get("baseline", {}).get("task_time_s")
+    for name, m in results.items():
+        modes = ", ".join(f"{k} {v:.3f}" for k, v in m["mode_fraction"].items())
+        paper = PAPER_TABLE.get(name)
+        ptxt = (f"{paper['task_time_s']} s, " + ", ".join(
+            f"{k} {v}" for k, v in paper["mode_fraction"].items())) if paper else "-"
+        tt = m["task_time_s"]
+        ratio = f" ({tt / ref:.2f} x baseline)" if tt and ref and name != "baseline" else ""
+        lines.append(
+            f"| {name} | {tt if tt is None else f'{tt:.2f}'}{ratio} | {m['completed']} | "
+            f"{m['contacts']} | {m['min_distance_m']:.3f} | {m['time_below_sp_s']:.2f} | "
+            f"{modes} | {m['fallbacks']} | {m['step_time_ms']['median']:.2f} / "
+            f"{m['step_time_ms']['p99']:.2f} | {ptxt} |")
+    return "\n".join(lines) + "\n"
