@@ -307,3 +307,29 @@ def test_swept_rejects_bad_inputs():
         swept_capsules(z, z, np.array([2.0, 0, 0]), z, 0.1, 0.25, 1.6, 5.0)
     with pytest.raises(ModelError, match="a_max"):
         swept_capsules(z, z, z, z, 0.1, 0.25, 1.6, -1.0)
+
+
+def test_generated_pairwise_distance_equals_the_numpy_reference():
+    """The control loop's generated (CasADi) distance agrees with the numpy version,
+    parallel, crossing and zero-length segments included."""
+    from toolbox.geometry import PairwiseCapsuleDistance, pairwise_capsule_distance
+
+    rng = np.random.default_rng(7)
+    fun = PairwiseCapsuleDistance(4, 9)
+    for trial in range(200):
+        A0 = rng.normal(size=(4, 3))
+        A1 = A0 + rng.normal(size=(4, 3)) * rng.uniform(0, 1)
+        B0 = rng.normal(size=(9, 3))
+        B1 = B0 + ((A1[0] - A0[0]) * rng.uniform(-2, 2) if trial % 3 == 0
+                   else rng.normal(size=(9, 3)))
+        if trial % 7 == 0:
+            B1[0] = B0[0]
+        if trial % 11 == 0:                      # crossing axes
+            B0[1], B1[1] = A0[2] - (A1[2] - A0[2]), A1[2] + (A1[2] - A0[2])
+        RA, RB = rng.uniform(0.01, 0.1, 4), rng.uniform(0.01, 0.2, 9)
+        got = fun(A0, A1, RA, B0, B1, RB)
+        ref = pairwise_capsule_distance(A0, A1, RA, B0, B1, RB)
+        np.testing.assert_allclose(got.distance, ref.distance, atol=1e-12)
+        separated = ref.distance + RA[:, None] + RB[None] > 1e-6
+        np.testing.assert_allclose(got.normal[separated], ref.normal[separated], atol=1e-9)
+        np.testing.assert_allclose(np.linalg.norm(got.normal, axis=-1), 1.0, atol=1e-12)

@@ -24,13 +24,16 @@ class ControllerConfig:
     w_soft, w_hard : float
         Weights of the soft and hard mode binaries (paper: W_delta = blockdiag(I, 1.5 I)).
     w_f : float
-        Weight of ``||f||^2``, (rad/s^2)^-2. The paper gives no figure; 1e-3 makes a full
-        hard acceleration of 6 rad/s^2 on four joints cost 0.14, a tenth of one hard step.
+        Weight of ``||f||^2``, (rad/s^2)^-2. The paper gives no figure; 0.05 makes a hard
+        acceleration of 3 rad/s^2 on one joint cost 0.45, a third of a hard step's price,
+        so that hard corrections stay as small as the safety rows allow (measured on the
+        scripted scenarios against 1e-3 and 0.01, docs/reproduction.md).
     w_switch : float
         Weight of the switching (chattering) penalty (paper: 1).
     w_qd, w_qd_terminal : float
-        Weights of ``||qd||^2`` at every stage and at the end of the horizon, (rad/s)^-2
-        (not in the paper; 0 keeps its cost).
+        Weights of ``||qd||^2`` at every stage and at the end of the horizon, (rad/s)^-2.
+        Not in the paper (0 keeps its cost); 1 damps the hard corrections, which otherwise
+        build up speed away from the target and take long to undo at the task speed.
     w_slack : float
         Price per metre of missing clearance in the recovery problem (solved only when
         the hard safety rows admit no solution).
@@ -71,9 +74,13 @@ class ControllerConfig:
         Time allowed for one MIQP solve, s; beyond it the step falls back.
     human_horizon : float or None
         Horizon of the swept volumes, s (None: N Ts).
-    baseline_objective : {"nominal", "target"}
-        Objective of the baseline's one-step avoidance: the least correction of the nominal
-        acceleration (a safety filter, default) or the distance to the target.
+    baseline_objective : {"target", "nominal"}
+        Objective of the baseline's one-step avoidance: the distance to the target
+        (default; the paper's introduction describes [3] as a corrective trajectory that
+        dodges the human "and, at the same time, keep driving the manipulator to the
+        desired target position"), or the least correction of the nominal acceleration
+        (a plain safety filter, which let the human's hand reach the arm in the
+        repeated_reach scenario).
     stagewise_swept : bool
         Stage h keeps clear of the volume the human can reach by time h Ts (an extension
         of eq. 3: same frozen E, per-stage H); False is the paper's single volume over the
@@ -85,17 +92,17 @@ class ControllerConfig:
     w_q: float = 2.0
     w_soft: float = 1.0
     w_hard: float = 1.5
-    w_f: float = 1e-3
+    w_f: float = 0.05
     w_switch: float = 1.0
     w_slack: float = 1e3
-    w_qd: float = 0.0
+    w_qd: float = 1.0
     w_qd_terminal: float = 0.0
     d_min: float = 0.05
     pair_cutoff: float = 0.6
     max_pairs: int = 10
     v_task_scale: float = 0.03
     a_task_scale: float = 0.05
-    dodge_scale: float = 0.25
+    dodge_scale: float = 1.0
     j_max: float = float("inf")
     csf_gain: float = 0.05
     csf_range: float = 0.5
@@ -108,8 +115,8 @@ class ControllerConfig:
     backend: str = "daqp"
     time_budget: float = 0.04
     human_horizon: float | None = None
-    baseline_objective: str = "nominal"
-    stagewise_swept: bool = True
+    baseline_objective: str = "target"
+    stagewise_swept: bool = False
     extra: dict = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import daqp
 import numpy as np
 
-from toolbox.geometry import pairwise_capsule_distance, swept_capsules
+from toolbox.geometry import fast_pairwise_capsule_distance, swept_capsules
 from toolbox.solution import Status
 
 from .config import ControllerConfig, ISOConfig
@@ -317,7 +317,7 @@ class SSMController(Controller):
     def command(self, t, q, qd, target, human) -> Command:
         c, iso = self.cfg, self.iso
         geo = self.robot.snapshot(q)
-        sep = float(np.min(pairwise_capsule_distance(geo.P0, geo.P1, geo.radii, human.P0,
+        sep = float(np.min(fast_pairwise_capsule_distance(geo.P0, geo.P1, geo.radii, human.P0,
                                                      human.P1, human.radii).distance))
         info = {"separation": sep}
         if sep <= iso.protective_distance(0.0):

@@ -10,11 +10,11 @@ from pathlib import Path
 
 import numpy as np
 
-from toolbox.geometry import pairwise_capsule_distance
+from toolbox.geometry import fast_pairwise_capsule_distance
 
 from .config import ControllerConfig, ISOConfig
 from .controllers import CONTROLLERS
-from .task import PickAndPlace
+from .task import PickAndPlace, task_configurations
 
 SUBSTEPS = 5  # true distances are checked at this many instants per sample interval
 
@@ -46,7 +46,7 @@ def true_distance(robot, q0, qd0, u, human_at, t: float, Ts: float) -> float:
         q = q0 + tau * qd0 + 0.5 * tau ** 2 * u
         h = human_at(t + tau)
         g = robot.snapshot(q)
-        d = pairwise_capsule_distance(g.P0, g.P1, g.radii, h.P0, h.P1, h.radii).distance
+        d = fast_pairwise_capsule_distance(g.P0, g.P1, g.radii, h.P0, h.P1, h.radii).distance
         best = min(best, float(d.min()))
     return best
 
@@ -77,7 +77,7 @@ def run(robot, scenario, controller: str = "hybrid", cfg: ControllerConfig | Non
         raise ModelError(f"unknown controller {controller!r}; use one of {sorted(CONTROLLERS)}")
     ctrl = CONTROLLERS[controller](robot, cfg, **(controller_options or {}))
     task = PickAndPlace.from_robot(robot, cfg.goal_tolerance, cfg.rest_tolerance)
-    q = np.array(robot.named_configurations["pick"], float)
+    q = task_configurations(robot)["pick"].copy()
     qd = np.zeros(robot.n)
     Ts = cfg.Ts
     log = RunLog()

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from robots.robot import KinematicSnapshot
-from toolbox.geometry import CapsuleDistance, pairwise_capsule_distance, reach_bound
+from toolbox.geometry import CapsuleDistance, fast_pairwise_capsule_distance, reach_bound
 
 from .config import ControllerConfig
 
@@ -58,7 +58,7 @@ def point_jacobians(geo: RobotGeometry, dist: CapsuleDistance) -> np.ndarray:
 def safety_rows(geo: RobotGeometry, S0: np.ndarray, S1: np.ndarray, SR: np.ndarray,
                 cfg: ControllerConfig) -> SafetyRows:
     """Rows E, H of the safety constraint against obstacle capsules (S0, S1, SR)."""
-    dist = pairwise_capsule_distance(geo.P0, geo.P1, geo.radii, S0, S1, SR)
+    dist = fast_pairwise_capsule_distance(geo.P0, geo.P1, geo.radii, S0, S1, SR)
     d = dist.distance
     n = geo.J0.shape[2]
     order = np.argsort(d, axis=None)

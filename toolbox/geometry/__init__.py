@@ -7,12 +7,15 @@ from .capsules import (
     point_segment_distance,
     segment_closest_points,
 )
+from .compiled import PairwiseCapsuleDistance, fast_pairwise_capsule_distance
 from .swept import SweptCapsules, reach_bound, swept_capsules
 
 __all__ = [
     "CapsuleDistance",
     "capsule_distance",
     "pairwise_capsule_distance",
+    "PairwiseCapsuleDistance",
+    "fast_pairwise_capsule_distance",
     "point_segment_distance",
     "segment_closest_points",
     "SweptCapsules",

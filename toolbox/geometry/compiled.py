@@ -1,0 +1,119 @@
+"""Pairwise capsule distances as a generated CasADi function (the control loop's hot path).
+
+The same quantities as :func:`toolbox.geometry.pairwise_capsule_distance`, for fixed
+numbers of capsules on each side, computed by Ericson's clamped closest-point algorithm
+(Real-Time Collision Detection, 5.1.9) written in SX with ``if_else`` and evaluated
+through a preallocated buffer: some ten microseconds for 4 x 9 pairs, instead of
+a fraction of a millisecond for the general vectorised numpy version.  The numpy version
+stays the reference (tests compare both, parallel and crossing segments included).
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from .capsules import CapsuleDistance
+
+_EPS = 1e-14
+
+
+def _clamp01(x):
+    return ca.fmin(ca.fmax(x, 0.0), 1.0)
+
+
+def _segment_pair(a0, a1, b0, b1):
+    """(s, t) of the closest points of two segments (SX 3-vectors)."""
+    d1, d2, r = a1 - a0, b1 - b0, a0 - b0
+    a, e = ca.dot(d1, d1), ca.dot(d2, d2)
+    f, c, b = ca.dot(d2, r), ca.dot(d1, r), ca.dot(d1, d2)
+    safe_a = ca.if_else(a > _EPS, a, 1.0)
+    safe_e = ca.if_else(e > _EPS, e, 1.0)
+    denom = a * e - b * b
+    s_gen = ca.if_else(denom > _EPS * a * e, _clamp01((b * f - c * e) /
+                                                       ca.if_else(denom > 0, denom, 1.0)), 0.0)
+    t_gen = (b * s_gen + f) / safe_e
+    s_lo, s_hi = _clamp01(-c / safe_a), _clamp01((b - c) / safe_a)
+    s_gen2 = ca.if_else(t_gen < 0, s_lo, ca.if_else(t_gen > 1, s_hi, s_gen))
+    t_gen2 = _clamp01(t_gen)
+    # degenerate segments
+    s = ca.if_else(a <= _EPS, 0.0, ca.if_else(e <= _EPS, s_lo, s_gen2))
+    t = ca.if_else(a <= _EPS, ca.if_else(e <= _EPS, 0.0, _clamp01(f / safe_e)),
+                   ca.if_else(e <= _EPS, 0.0, t_gen2))
+    return s, t
+
+
+def _normal(pa, pb, a0, a1, b0, b1):
+    v = pb - pa
+    nv = ca.norm_2(v)
+    cr = ca.cross(a1 - a0, b1 - b0)
+    ncr = ca.norm_2(cr)
+    centres = 0.5 * (b0 + b1 - a0 - a1)
+    cr_n = cr / ca.if_else(ncr > 0, ncr, 1.0)
+    cr_n = ca.if_else(ca.dot(cr_n, centres) < 0, -cr_n, cr_n)
+    nc = ca.norm_2(centres)
+    fallback = ca.if_else(ncr > 1e-12, cr_n,
+                          ca.if_else(nc > 1e-12, centres / ca.if_else(nc > 0, nc, 1.0),
+                                     ca.DM([0.0, 0.0, 1.0])))
+    return ca.if_else(nv > 1e-12, v / ca.if_else(nv > 0, nv, 1.0), fallback)
+
+
+class PairwiseCapsuleDistance:
+    """Callable ``(A0, A1, RA, B0, B1, RB) -> CapsuleDistance`` with fields (na, nb, ...).
+
+    Parameters
+    ----------
+    na, nb : int
+        Numbers of capsules on each side (fixed: the function is generated for them).
+    """
+
+    def __init__(self, na: int, nb: int) -> None:
+        self.na, self.nb = int(na), int(nb)
+        A = ca.SX.sym("A", 6, self.na)      # columns: a0 (3), a1 (3)
+        B = ca.SX.sym("B", 6, self.nb)
+        outs = []
+        for i in range(self.na):
+            a0, a1 = A[:3, i], A[3:, i]
+            for j in range(self.nb):
+                b0, b1 = B[:3, j], B[3:, j]
+                s, t = _segment_pair(a0, a1, b0, b1)
+                pa, pb = a0 + s * (a1 - a0), b0 + t * (b1 - b0)
+                n = _normal(pa, pb, a0, a1, b0, b1)
+                outs.append(ca.vertcat(ca.norm_2(pb - pa), s, t, n))
+        fun = ca.Function("pairwise_capsule_distance", [A, B], [ca.horzcat(*outs)])
+        self._fun = fun
+        self._A = np.zeros(6 * self.na)
+        self._B = np.zeros(6 * self.nb)
+        self._out = np.zeros(6 * self.na * self.nb)
+        self._buf, self._trigger = fun.buffer()
+        self._buf.set_arg(0, memoryview(self._A))
+        self._buf.set_arg(1, memoryview(self._B))
+        self._buf.set_res(0, memoryview(self._out))
+
+    def __call__(self, A0, A1, RA, B0, B1, RB) -> CapsuleDistance:
+        A0, A1, B0, B1 = (np.asarray(x, float) for x in (A0, A1, B0, B1))
+        self._A.reshape(self.na, 6)[:] = np.hstack([A0, A1])
+        self._B.reshape(self.nb, 6)[:] = np.hstack([B0, B1])
+        self._trigger()
+        out = self._out.reshape(self.na, self.nb, 6)
+        axis_dist, s, t, normal = out[..., 0], out[..., 1], out[..., 2], out[..., 3:]
+        RA, RB = np.asarray(RA, float), np.asarray(RB, float)
+        axis_a = A0[:, None] + s[..., None] * (A1 - A0)[:, None]
+        axis_b = B0[None] + t[..., None] * (B1 - B0)[None]
+        distance = axis_dist - RA[:, None] - RB[None, :]
+        p_a = axis_a + RA[:, None, None] * normal
+        p_b = axis_b - RB[None, :, None] * normal
+        return CapsuleDistance(distance, p_a, p_b, normal.copy(), axis_a, axis_b, s.copy(),
+                               t.copy())
+
+
+_CACHE: dict[tuple[int, int], PairwiseCapsuleDistance] = {}
+
+
+def fast_pairwise_capsule_distance(A0, A1, RA, B0, B1, RB) -> CapsuleDistance:
+    """:func:`toolbox.geometry.pairwise_capsule_distance` through a generated function,
+    built once per pair of sizes (the first call for a new size costs ~0.1 s)."""
+    key = (len(A0), len(B0))
+    if key not in _CACHE:
+        _CACHE[key] = PairwiseCapsuleDistance(*key)
+    return _CACHE[key](A0, A1, RA, B0, B1, RB)
