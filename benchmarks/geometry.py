@@ -28,7 +28,7 @@ import pinocchio as pin
 
 from robots import load_robot
 from robots.human import load_scenario
-from toolbox.geometry import pairwise_capsule_distance
+from toolbox.geometry import fast_pairwise_capsule_distance, pairwise_capsule_distance
 
 TS, N = 0.05, 5
 
@@ -102,12 +102,24 @@ def main() -> None:
         J = J6[:, None, :3, cols] - _skew_batch(r) @ J6[:, None, 3:, cols]
         return np.einsum("ijk,ijkn->ijn", res.normal, J)
 
+    def step_generated() -> np.ndarray:
+        # the control loop's path: generated kinematics (Robot.snapshot) and generated
+        # pairwise distances (toolbox.geometry.fast_pairwise_capsule_distance)
+        sw = state.swept(horizon)
+        g = robot.snapshot(q_act)
+        res = fast_pairwise_capsule_distance(g.P0, g.P1, g.radii, sw.p0, sw.p1, sw.radius)
+        s = res.s[..., None, None]
+        J = (1.0 - s) * g.J0[:, None] + s * g.J1[:, None]
+        return np.einsum("ijk,ijkn->ijn", res.normal, J)
+
     np.testing.assert_allclose(step_api(), step_batched(), atol=1e-12)
+    np.testing.assert_allclose(step_generated(), step_batched(), atol=1e-9)
     t_fk = _median_time(fk, args.repeat)
     t_state = _median_time(lambda: scenario.state(args.t), args.repeat // 4)
     t_dist = _median_time(distances, args.repeat)
     t_api = _median_time(step_api, args.repeat // 10)
     t_batch = _median_time(step_batched, args.repeat)
+    t_gen = _median_time(step_generated, args.repeat)
     res = distances()
     nr, nh = res.distance.shape
     print(f"robot yumi_left: {nr} control capsules; human: {nh} swept capsules "
@@ -119,11 +131,12 @@ def main() -> None:
         ("swept capsules + robot capsules + all distances", t_dist),
         ("step, Jacobians via robot.point_jacobian per pair", t_api),
         ("step, Jacobians batched (one computeJointJacobians)", t_batch),
+        ("step, generated kinematics and distances (controller)", t_gen),
     ]
     for label, t in rows:
         print(f"{label:55s} {t * 1e6:8.1f} us  ({t / t_fk:6.1f} x FK)")
-    print(f"control period Ts = {TS * 1e3:.0f} ms: the batched step takes "
-          f"{100 * t_batch / TS:.2f} % of it")
+    print(f"control period Ts = {TS * 1e3:.0f} ms: the controller's step takes "
+          f"{100 * t_gen / TS:.2f} % of it")
 
 
 if __name__ == "__main__":

@@ -303,3 +303,15 @@ def test_without_readable_meshes_capsules_fall_back_to_joint_segments(monkeypatc
         origin = robot.frame_placement(q, robot.model.names[jid]).translation
         assert min(_segment_distance(origin, a, b) - r
                    for a, b, r in zip(P0, P1, radii, strict=True)) <= 1e-9
+
+
+def test_visual_geometry_through_yourdfpy():
+    from robots.visual import visual_geometry
+
+    yumi = visual_geometry(load_robot("yumi_left"))
+    kinds = {s.kind for s in yumi}
+    assert kinds <= {"box", "cylinder", "sphere"} and "cylinder" in kinds
+    assert {"link_1_l", "link_2_l"} <= {s.link for s in yumi}
+    panda = visual_geometry(load_robot("panda"))
+    meshes = [s for s in panda if s.kind == "mesh"]
+    assert meshes and all(s.mesh is not None and s.mesh.is_file() for s in meshes)
