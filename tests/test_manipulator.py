@@ -121,3 +121,22 @@ def test_bad_settings_are_clear_errors():
         ControllerConfig().with_(horizon=3)
     with pytest.raises(ModelError, match="w_f must be >= 0"):
         ControllerConfig(w_f=-1.0)
+
+
+@pytest.mark.parametrize("name", ["panda", "ur5"])
+def test_other_robots_run_the_same_controller(name):
+    """Panda and UR5 from example-robot-data, task derived at the YuMi task's positions."""
+    from problems.manipulator.task import PICK_XYZ, PLACE_XYZ, task_configurations
+
+    robot = load_robot(name)
+    confs = task_configurations(robot)
+    np.testing.assert_allclose(robot.snapshot(confs["pick"]).ee_position, PICK_XYZ, atol=1e-4)
+    np.testing.assert_allclose(robot.snapshot(confs["place"]).ee_position, PLACE_XYZ,
+                               atol=1e-4)
+    # the passer-by walks straight at these taller arms: progress while far, safe when near
+    metrics, log = _short(robot, load_scenario("pass_by"), "hybrid", 5.0)
+    assert metrics["contacts"] == 0 and metrics["min_distance_m"] > 0.05
+    k = int(1.4 / 0.05)
+    start = np.abs(np.asarray(log.q[0]) - confs["place"]).max()
+    assert np.abs(np.asarray(log.q[k]) - confs["place"]).max() < 0.9 * start
+    assert np.all(np.abs(np.asarray(log.qd)) <= robot.v_max + 1e-9)

@@ -62,19 +62,28 @@ class PickAndPlace:
         return self.done
 
 
-#: named configurations a robot file may use as the centre of a derived task
+#: named configurations a robot file may use as the start of a derived task
 HOME_NAMES = ("home", "default", "ready", "neutral")
-#: base-joint swing between the derived pick and place, rad
-DERIVED_SWING = 0.3
+#: end-effector positions of the derived pick and place, m, in the robot base frame: the
+#: YuMi task's (robots/yumi_left), so that every robot works where the scenarios' people
+#: reach
+PICK_XYZ = np.array([0.40, 0.25, 0.15])
+PLACE_XYZ = np.array([0.40, 0.00, 0.15])
 
 
 def task_configurations(robot) -> dict[str, np.ndarray]:
     """``{"pick": q, "place": q}`` for ``robot`` (rad).
 
     The robot's own ``pick`` and ``place`` (SRDF group states) when it has them; otherwise
-    a pick and place derived from its home configuration (the first of ``HOME_NAMES`` it
-    names, else the middle of its joint ranges, else zeros): the first actuated joint
-    (usually the base rotation) swung by +-0.3 rad, clipped to the limits.
+    the configurations that put the end effector at ``PICK_XYZ`` and ``PLACE_XYZ``,
+    found by damped least squares from the robot's home configuration (the first of
+    ``HOME_NAMES`` it names, else the middle of its joint ranges), place first and pick
+    from place so that the two are on the same branch.
+
+    Raises
+    ------
+    ModelError
+        When the robot cannot reach those positions (give pick and place in its SRDF).
     """
     named = robot.named_configurations
     if "pick" in named and "place" in named:
@@ -84,10 +93,25 @@ def task_configurations(robot) -> dict[str, np.ndarray]:
     if home is None:
         lo, hi = robot.q_lower, robot.q_upper
         home = np.where(np.isfinite(lo) & np.isfinite(hi), 0.5 * (lo + hi), 0.0)
+    place = _reach(robot, home, PLACE_XYZ)
+    pick = _reach(robot, place, PICK_XYZ)
+    return {"pick": pick, "place": place}
+
+
+def _reach(robot, q0: np.ndarray, xyz: np.ndarray, iters: int = 300) -> np.ndarray:
+    """Joint values (rad) that put the end effector at ``xyz`` (m), within the limits."""
     margin = 0.05
-    out = {}
-    for name, sign in (("pick", 1.0), ("place", -1.0)):
-        q = home.copy()
-        q[0] += sign * DERIVED_SWING
-        out[name] = np.clip(q, robot.q_lower + margin, robot.q_upper - margin)
-    return out
+    lo, hi = robot.q_lower + margin, robot.q_upper - margin
+    q = np.clip(np.asarray(q0, float), lo, hi)
+    for _ in range(iters):
+        snap = robot.snapshot(q)
+        err = xyz - snap.ee_position
+        if np.linalg.norm(err) < 1e-5:
+            return q
+        J = snap.ee_jacobian
+        dq = J.T @ np.linalg.solve(J @ J.T + 1e-4 * np.eye(3), err)
+        step = np.max(np.abs(dq))
+        q = np.clip(q + (dq * 0.2 / step if step > 0.2 else dq), lo, hi)
+    raise ModelError(f"robot {robot.name!r} cannot reach {xyz.tolist()} m from its home "
+                     "configuration for the derived pick and place; give 'pick' and "
+                     "'place' group states in its SRDF")
