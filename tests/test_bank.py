@@ -61,3 +61,30 @@ def test_mld_form_of_bemporad_morari():
     lhs = mld.E2 @ np.array([1.0, 0.0])
     assert np.all(lhs <= mld.E5 + 1e-9)
     assert "x+ = A x + B1 u" in str(mld)
+
+
+def test_closed_loop_on_python_and_casadi_plants_matches_the_exact_system():
+    """The simulator runs the declared system exactly, or any step function."""
+    import casadi as ca
+
+    from toolbox.simulate import simulate
+
+    p = bemporad_morari.build(horizon=3)
+    mpc = HybridMPC(p.system, p.cost, p.horizon, backend=BACKENDS[0])
+    exact = simulate(mpc, p.x0, 12)
+
+    def pwa(x, u, k):
+        a = np.pi / 3 if x[0] >= 0 else -np.pi / 3
+        return bemporad_morari.rotation(a) @ x + np.array([0.0, 1.0]) * u[0]
+
+    py = simulate(mpc, p.x0, 12, plant=pwa)
+    xs, us = ca.SX.sym("x", 2), ca.SX.sym("u", 1)
+    rot = ca.if_else(xs[0] >= 0, 1, -1) * np.pi / 3
+    M = 0.8 * ca.vertcat(ca.horzcat(ca.cos(rot), -ca.sin(rot)), ca.horzcat(ca.sin(rot),
+                                                                            ca.cos(rot)))
+    fun = ca.Function("bm_plant", [xs, us], [M @ xs + ca.vertcat(0, us)])
+    cs = simulate(mpc, p.x0, 12, plant=fun)
+    np.testing.assert_allclose(py.x, exact.x, atol=1e-9)
+    np.testing.assert_allclose(cs.x, exact.x, atol=1e-9)
+    assert np.linalg.norm(exact.x[-1]) < 0.05 and exact.cost.shape == (12,)
+    assert exact.modes.shape == (12, 2) and np.all(exact.solve_time_s > 0)

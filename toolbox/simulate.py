@@ -9,6 +9,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 
 from .hybrid.evaluate import SystemStep
@@ -84,13 +85,17 @@ def simulate(mpc: HybridMPC, x0, steps: int, *, plant: HybridSystem | Plant | No
         Initial state.
     steps : int
         Number of control steps.
-    plant : HybridSystem or callable ``(x, u, k) -> x_next``, optional
-        The plant; by default the controller's own system, stepped exactly.
+    plant : HybridSystem, callable ``(x, u, k) -> x_next`` or casadi.Function, optional
+        The plant; by default the controller's own system, stepped exactly. A CasADi
+        function is called as ``plant(x, u)``.
     params : mapping or callable ``k -> mapping``
         Parameter values at each step.
     progress : bool
         Print a progress line on stderr.
     """
+    if isinstance(plant, ca.Function):
+        fun = plant
+        plant = lambda x, u, k: np.array(fun(x, u)).reshape(-1)  # noqa: E731
     plant_sys = plant if isinstance(plant, HybridSystem) else mpc.system
     stepper = SystemStep(plant_sys) if not callable(plant) or isinstance(plant, HybridSystem) \
         else None

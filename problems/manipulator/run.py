@@ -84,6 +84,7 @@ def run(robot, scenario, controller: str = "hybrid", cfg: ControllerConfig | Non
     log.q.append(q.copy())
     log.qd.append(qd.copy())
     steps = int(round(t_max / Ts))
+    _warm_up(ctrl, q, qd, task.target, scenario.state(0.0))
     for k in range(steps):
         t = k * Ts
         human = scenario.state(t)
@@ -106,6 +107,13 @@ def run(robot, scenario, controller: str = "hybrid", cfg: ControllerConfig | Non
     if progress:
         print(file=sys.stderr)
     return metrics(log, task, ctrl, robot, scenario, cfg), log
+
+
+def _warm_up(ctrl, q, qd, target, human) -> None:
+    """Build what the first control step would build (generated functions), untimed, as
+    a real controller does at start-up; the controller is reset afterwards."""
+    ctrl.command(0.0, q, qd, target, human)
+    ctrl.reset()
 
 
 def _record(log: RunLog, t, u, cmd, dist, s_p, step_ms, phase) -> None:
