@@ -30,6 +30,19 @@ def weight_matrix(weight, n: int, what: str) -> np.ndarray:
     return W
 
 
+def _weighted_error(expr, weight, ref, what: str) -> ca.SX:
+    """``(expr - ref)' W (expr - ref)`` with a scalar reference broadcast."""
+    e = as_column(expr, f"{what} term")
+    r = as_column(ref, f"{what} reference")
+    if r.numel() == 1 and e.numel() > 1:
+        r = ca.repmat(r, e.numel(), 1)
+    if r.numel() != e.numel():
+        raise DimensionError(f"{what} reference has {r.numel()} entries for an expression "
+                             f"of {e.numel()}")
+    W = weight_matrix(weight, e.numel(), f"{what} weight")
+    return ca.bilin(ca.DM(W), e - r, e - r)
+
+
 @dataclass(frozen=True)
 class Switching:
     """Penalty ``weight * (d_k - d_{k+1})^2`` on consecutive values of a binary.
@@ -57,27 +70,14 @@ class Cost:
 
     def track(self, expr, weight, ref=0.0, terminal_weight=None) -> Cost:
         """Add ``||expr - ref||^2_W`` at every stage (and at N with ``terminal_weight``)."""
-        e = as_column(expr, "tracking term")
-        r = as_column(ref, "tracking reference")
-        if r.numel() == 1 and e.numel() > 1:
-            r = ca.repmat(r, e.numel(), 1)
-        if r.numel() != e.numel():
-            raise DimensionError(f"tracking reference has {r.numel()} entries for an "
-                                 f"expression of {e.numel()}")
-        W = weight_matrix(weight, e.numel(), "tracking weight")
-        self.stage.append(ca.bilin(ca.DM(W), e - r, e - r))
+        self.stage.append(_weighted_error(expr, weight, ref, "tracking"))
         if terminal_weight is not None:
             self.terminal_track(expr, terminal_weight, ref)
         return self
 
     def terminal_track(self, expr, weight, ref=0.0) -> Cost:
         """Add ``||expr - ref||^2_W`` at the terminal stage N (states and parameters)."""
-        e = as_column(expr, "terminal term")
-        r = as_column(ref, "terminal reference")
-        if r.numel() == 1 and e.numel() > 1:
-            r = ca.repmat(r, e.numel(), 1)
-        W = weight_matrix(weight, e.numel(), "terminal weight")
-        self.terminal.append(ca.bilin(ca.DM(W), e - r, e - r))
+        self.terminal.append(_weighted_error(expr, weight, ref, "terminal"))
         return self
 
     def linear(self, expr, weight) -> Cost:

@@ -59,19 +59,19 @@ class StageModel:
 
     def v_slices(self) -> dict[str, slice]:
         """Position of each decision variable within a stage's v."""
-        out, i = {}, 0
-        for v in self.v_vars:
-            out[v.name] = slice(i, i + v.size)
-            i += v.size
-        return out
+        return _slices(self.v_vars)
 
     def x_slices(self) -> dict[str, slice]:
         """Position of each state within x."""
-        out, i = {}, 0
-        for v in self.x_vars:
-            out[v.name] = slice(i, i + v.size)
-            i += v.size
-        return out
+        return _slices(self.x_vars)
+
+
+def _slices(vars_: list[Var]) -> dict[str, slice]:
+    out, i = {}, 0
+    for v in vars_:
+        out[v.name] = slice(i, i + v.size)
+        i += v.size
+    return out
 
 
 def _stack(vars_: list[Var]) -> ca.SX:

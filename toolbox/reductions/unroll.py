@@ -83,11 +83,6 @@ def _binary_info(sm: StageModel, v_index: np.ndarray):
     return np.array(binary, int), np.array(stage, int), tuple(names[: int(bmask.sum())])
 
 
-def _state_bound_rows(sm: StageModel):
-    finite = np.flatnonzero(np.isfinite(sm.lbx) | np.isfinite(sm.ubx))
-    return finite
-
-
 def unroll_condensed(sm: StageModel) -> ParametricQP:
     """States eliminated by forward substitution (the paper's eq. 8), SX throughout."""
     N, nx, nv, npar = sm.horizon, sm.nx, sm.nv, sm.np_
@@ -99,7 +94,7 @@ def unroll_condensed(sm: StageModel) -> ParametricQP:
     x, X = x0, [x0]
     g, lbg, ubg, rows = [], [], [], []
     J = 0
-    finite = _state_bound_rows(sm)
+    finite = np.flatnonzero(np.isfinite(sm.lbx) | np.isfinite(sm.ubx))
     for k in range(N):
         xn, gk, lk, uk, lcost = sm.F(x, Vs[k], Ps[k])
         g.append(gk), lbg.append(lk), ubg.append(uk)
