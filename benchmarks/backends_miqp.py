@@ -4,6 +4,13 @@ Run ``python benchmarks/backends_miqp.py [--count 100] [--backends daqp,enumerat
 Prints the median and 90th percentile wall-clock solve time (ms) and nodes per backend,
 and the largest cost difference to the first backend; asserts nothing.
 
+``--recorded FILE`` instead replays MIQPs recorded from a controller (a pickled list of
+:class:`~toolbox.miqp.MIQP`, one per control step, in order): each backend solves them
+in sequence, as the controller does, cold and then with the previous step's modes shifted
+by one stage as warm start and a time limit; it prints the median and 99th percentile of
+``Solution.solve_time_s`` (timed by the registry around the backend call) and of the
+wall clock of the whole ``solve`` call, over ``--passes`` passes.
+
 The manipulator-like problem mimics the per-step MIQP of the hybrid controller: 4
 double-integrator joints, horizon N = 5, per stage the binaries (d1, d2) with
 d1 + d2 <= 1 (3^5 = 243 mode sequences), the hard acceleration eliminated through
@@ -15,7 +22,9 @@ continuous variables).
 from __future__ import annotations
 
 import argparse
+import pickle
 import statistics
+import time
 
 import numpy as np
 
@@ -144,14 +153,62 @@ def run(problems: list[MIQP], backends: list[str], label: str) -> None:
               f"{statistics.median(nodes):>10.1f} {diff:>12.2e}  {statuses}")
 
 
+def _shifted(q: MIQP, sol) -> np.ndarray | None:
+    """The binaries of ``sol`` moved one stage earlier, the last stage repeated (the
+    warm start a receding-horizon controller gives the next step)."""
+    if not sol.ok:
+        return None
+    xb = np.rint(sol.x[q.binary])
+    stages = np.unique(q.binary_stage[q.binary_stage >= 0])
+    if stages.size < 2 or q.binary.size % stages.size:
+        return xb
+    per = xb.reshape(stages.size, -1)
+    return np.vstack([per[1:], per[-1:]]).reshape(-1)
+
+
+def replay(path: str, backends: list[str], passes: int, time_limit: float) -> None:
+    """Solve recorded per-step MIQPs in sequence and print registry and wall times."""
+    with open(path, "rb") as fh:
+        problems = pickle.load(fh)
+    print(f"\nrecorded MIQPs from {path}: {len(problems)} steps, {passes} passes "
+          f"(n = {problems[0].n}, {problems[0].binary.size} binaries, m = {problems[0].m})")
+    print(f"{'backend':<12} {'mode':<12} {'reg. median':>11} {'reg. p99':>9} "
+          f"{'wall median':>11} {'wall p99':>9}  (ms)  statuses")
+    for name in backends:
+        for mode in ("cold", "warm+limit"):
+            reg, wall, statuses, prev = [], [], {}, None
+            for q in problems[: min(20, len(problems))]:       # imports, first setups
+                solve(q, name)
+            for _ in range(passes):
+                for q in problems:
+                    kw = {} if mode == "cold" else {
+                        "time_limit": time_limit,
+                        "warm_start": None if prev is None else _shifted(q, prev)}
+                    t0 = time.perf_counter()
+                    s = solve(q, name, **kw)
+                    wall.append(1e3 * (time.perf_counter() - t0))
+                    reg.append(1e3 * s.solve_time_s)
+                    statuses[s.status.value] = statuses.get(s.status.value, 0) + 1
+                    prev = s
+            print(f"{name:<12} {mode:<12} {statistics.median(reg):>11.3f} "
+                  f"{np.percentile(reg, 99):>9.3f} {statistics.median(wall):>11.3f} "
+                  f"{np.percentile(wall, 99):>9.3f}        {statuses}")
+
+
 def main() -> None:
     """Command-line entry point."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--count", type=int, default=100)
     parser.add_argument("--backends", default=",".join(available_backends()))
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--recorded", help="pickled list of recorded MIQPs to replay")
+    parser.add_argument("--passes", type=int, default=3)
+    parser.add_argument("--time-limit", type=float, default=0.04)
     args = parser.parse_args()
     names = [b for b in args.backends.split(",") if b]
+    if args.recorded:
+        replay(args.recorded, names, args.passes, args.time_limit)
+        return
     rng = np.random.default_rng(args.seed)
     run([random_miqp(rng) for _ in range(args.count)], names, "random MIQPs (n=12, 6 bin)")
     run([manipulator_like(rng) for _ in range(args.count)], names,

@@ -16,7 +16,7 @@ from __future__ import annotations
 import importlib
 import importlib.util
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from types import ModuleType
 
 import numpy as np
@@ -24,6 +24,7 @@ import numpy as np
 from ..errors import BackendError, BackendNotInstalledError, DimensionError
 from ..miqp import MIQP
 from ..solution import Solution
+from ._solution import with_timing
 
 __all__ = ["BACKENDS", "BackendInfo", "solve", "available_backends", "backend_status"]
 
@@ -75,9 +76,23 @@ def _installed(info: BackendInfo) -> bool:
         return False
 
 
+#: Backend modules already resolved, per registry entry (a changed entry is resolved
+#: again, with the checks and messages of :func:`_resolve`).
+_RESOLVED: dict[BackendInfo, ModuleType] = {}
+
+
 def _module(name: str) -> ModuleType:
     """The backend module for ``name``, with the errors promised by :func:`solve`."""
     key = name.lower() if isinstance(name, str) else name
+    info = BACKENDS.get(key) if isinstance(key, str) else None
+    module = _RESOLVED.get(info) if info is not None else None
+    if module is None:
+        module = _resolve(name, key)
+        _RESOLVED[BACKENDS[key]] = module
+    return module
+
+
+def _resolve(name: str, key: str) -> ModuleType:
     if key not in BACKENDS:
         raise BackendError(f"unknown MIQP backend {name!r}; known backends: "
                            f"{', '.join(BACKENDS)}")
@@ -130,7 +145,7 @@ def _check_warm_start(miqp: MIQP, warm_start: np.ndarray | None) -> np.ndarray |
         raise DimensionError(
             f"warm_start must have one value per binary ({miqp.binary.size}, in the order "
             f"of miqp.binary), got {ws.size}")
-    if not np.all(np.isfinite(ws)):
+    if not np.isfinite(ws).all():
         raise DimensionError("warm_start must hold finite 0/1 values")
     return ws
 
@@ -177,8 +192,9 @@ def solve(miqp: MIQP, backend: str = "daqp", *, time_limit: float | None = None,
         raise BackendError(f"time_limit must be a positive number of seconds, "
                            f"got {time_limit!r}")
     ws = _check_warm_start(miqp, warm_start)
-    miqp.check_binaries()
+    if not getattr(module, "CHECKS_BINARIES_FIRST", False):
+        miqp.check_binaries()
     t0 = time.perf_counter()
     sol = module.solve(miqp, time_limit=time_limit, warm_start=ws, **options)
     elapsed = time.perf_counter() - t0
-    return replace(sol, solve_time_s=elapsed, backend=module.NAME)
+    return with_timing(sol, elapsed, module.NAME)

@@ -6,6 +6,11 @@ row of A whose nonzeros are only on that group's binaries (e.g. ``d1 + d2 <= 1``
 groups are then combined stage after stage, and each row whose nonzeros are only on
 binaries is applied as soon as all the groups it touches are combined, so that the
 product never grows with patterns a logic row already excludes.
+
+The result depends only on the stages, the integer bounds of the binaries and the
+logic rows (their coefficients and bounds), which a controller keeps from one step to
+the next: :func:`admissible_assignments` caches it per those (compared byte for byte),
+read-only, with the stage tree's sorting of it (:class:`TreeLayout`).
 """
 
 from __future__ import annotations
@@ -25,10 +30,25 @@ MAX_GROUP = 20
 def binary_groups(miqp: MIQP) -> list[np.ndarray]:
     """Positions (into ``miqp.binary``) of the binaries of each stage, stages ascending,
     then one group per binary with stage -1."""
-    st = miqp.binary_stage
-    groups = [np.flatnonzero(st == s) for s in np.unique(st[st >= 0])]
-    groups += [np.array([k]) for k in np.flatnonzero(st < 0)]
-    return groups
+    return list(_groups(np.asarray(miqp.binary_stage)))
+
+
+def _groups(st: np.ndarray) -> tuple[np.ndarray, ...]:
+    key = (st.dtype.str, st.tobytes())
+    found = _GROUPS.get(key)
+    if found is None:
+        groups = [np.flatnonzero(st == s) for s in np.unique(st[st >= 0])]
+        groups += [np.array([k]) for k in np.flatnonzero(st < 0)]
+        for g in groups:
+            g.flags.writeable = False
+        found = tuple(groups)
+        if len(_GROUPS) >= 64:
+            _GROUPS.clear()
+        _GROUPS[key] = found
+    return found
+
+
+_GROUPS: dict[tuple[str, bytes], tuple[np.ndarray, ...]] = {}
 
 
 @functools.lru_cache(maxsize=32)
@@ -67,13 +87,98 @@ def admissible_assignments(miqp: MIQP, lo: np.ndarray, hi: np.ndarray,
     Returns
     -------
     numpy.ndarray
-        Shape (count, number of binaries), values 0/1, in the order of ``miqp.binary``.
+        Shape (count, number of binaries), values 0/1, in the order of ``miqp.binary``;
+        read-only (it is cached).
 
     Raises
     ------
     BackendError
         When the count would exceed ``max_count``.
     """
+    return _cached(miqp, lo, hi, max_count)[1][0]
+
+
+class TreeLayout:
+    """The admissible assignments sorted by group, with the first row of every node of
+    each depth (see :class:`~toolbox.backends._stage_tree.StageTree`, which adds the
+    lower bounds)."""
+
+    __slots__ = ("groups", "depth", "prefix_cols", "order", "B", "starts")
+
+    def __init__(self, B: np.ndarray, groups: list[np.ndarray]) -> None:
+        self.groups = groups
+        self.depth = len(groups)
+        self.prefix_cols = [np.concatenate(groups[:d]).astype(int) if d else
+                            np.zeros(0, int) for d in range(self.depth + 1)]
+        cols = self.prefix_cols[-1]
+        self.order = np.lexsort(B[:, cols][:, ::-1].T) if cols.size else \
+            np.arange(B.shape[0])
+        self.B = B[self.order]
+        count = self.B.shape[0]
+        # starts[d]: first row of every node of depth d (depth 0: the root).
+        self.starts: list[np.ndarray] = [np.zeros(1, int)]
+        for d in range(1, self.depth + 1):
+            c = self.prefix_cols[d]
+            change = np.any(self.B[1:, c] != self.B[:-1, c], axis=1)
+            self.starts.append(np.flatnonzero(np.concatenate([[True], change])) if count
+                               else np.zeros(0, int))
+        for a in (self.order, self.B, *self.prefix_cols, *self.starts):
+            a.flags.writeable = False
+
+
+def assignments_and_layout(miqp: MIQP, lo: np.ndarray, hi: np.ndarray,
+                           max_count: int) -> tuple[np.ndarray, TreeLayout]:
+    """:func:`admissible_assignments` and their :class:`TreeLayout` (cached together)."""
+    key, (B, layout, groups) = _cached(miqp, lo, hi, max_count)
+    if layout is None:
+        layout = TreeLayout(B, list(groups))
+        _store(key, (B, layout, groups))
+    return B, layout
+
+
+#: Recent results: (key, (assignments, tree layout or None, groups)).
+_CACHE: list = []
+_CACHE_SIZE = 4
+
+
+def _key(miqp: MIQP, lo: np.ndarray, hi: np.ndarray, max_count: int) -> tuple:
+    """What the assignments are computed from: the stages, the integer bounds, and the
+    rows with nonzeros only on binaries (their coefficients on the binaries and bounds,
+    in order; where they sit in A does not matter)."""
+    A = miqp.A
+    cont = np.ones(miqp.n, bool)
+    cont[miqp.binary] = False
+    only_bin = ~np.any(A[:, cont] != 0.0, axis=1) & np.any(A != 0.0, axis=1)
+    logic = np.flatnonzero(only_bin)
+    st = np.asarray(miqp.binary_stage)
+    return (int(max_count), miqp.binary.size, st.dtype.str, st.tobytes(), lo.tobytes(),
+            hi.tobytes(), logic.size, A[np.ix_(logic, miqp.binary)].tobytes(),
+            miqp.lbA[logic].tobytes(), miqp.ubA[logic].tobytes())
+
+
+def _store(key: tuple, value: tuple) -> None:
+    for i, (k, _) in enumerate(tuple(_CACHE)):
+        if k == key:
+            _CACHE[i] = (key, value)
+            return
+    _CACHE.insert(0, (key, value))
+    del _CACHE[_CACHE_SIZE:]
+
+
+def _cached(miqp: MIQP, lo: np.ndarray, hi: np.ndarray, max_count: int) -> tuple:
+    key = _key(miqp, lo, hi, max_count)
+    for k, value in tuple(_CACHE):
+        if k == key:
+            return key, value
+    groups = _groups(np.asarray(miqp.binary_stage))
+    B = _compute(miqp, lo, hi, max_count)
+    B.flags.writeable = False
+    value = (B, None, groups)
+    _store(key, value)
+    return key, value
+
+
+def _compute(miqp: MIQP, lo: np.ndarray, hi: np.ndarray, max_count: int) -> np.ndarray:
     nb = miqp.binary.size
     A = miqp.A
     Ab = A[:, miqp.binary]

@@ -23,6 +23,7 @@ import numpy as np
 
 from ..miqp import MIQP
 from ..solution import Solution, Status
+from ._solution import new_solution
 
 #: DAQP's infinity (bounds beyond it are treated as absent).
 DAQP_INF = 1e30
@@ -107,18 +108,24 @@ def binary_bounds(miqp: MIQP) -> tuple[np.ndarray, np.ndarray]:
     lo, hi : numpy.ndarray of float
         0/1 values, one per binary.
     """
-    miqp.check_binaries()
-    lb, ub = miqp.lbx[miqp.binary], miqp.ubx[miqp.binary]
+    b = miqp.binary
+    lb, ub = miqp.lbx[b], miqp.ubx[b]
+    if not ((lb >= 0.0) & (ub <= 1.0) & (lb <= ub)).all():
+        miqp.check_binaries()              # raises with the message (NaN bounds pass)
     return np.ceil(lb - 1e-9), np.floor(ub + 1e-9)
 
 
 def zero_rows(miqp: MIQP) -> np.ndarray:
     """Mask of the rows of A with no nonzero coefficient (DAQP cannot normalise them)."""
-    return ~np.any(miqp.A != 0.0, axis=1)
+    return ~miqp.A.any(axis=1)
 
 
-def trivial_infeasibility(miqp: MIQP, lo: np.ndarray, hi: np.ndarray) -> str:
-    """Why the MIQP is infeasible before any solve, or ``""`` if no such reason is seen."""
+def trivial_infeasibility(miqp: MIQP, lo: np.ndarray, hi: np.ndarray,
+                          zero: np.ndarray | None = None) -> str:
+    """Why the MIQP is infeasible before any solve, or ``""`` if no such reason is seen.
+
+    ``zero`` is the mask of :func:`zero_rows`, if the caller has it already.
+    """
     bad = np.flatnonzero(miqp.lbx > miqp.ubx)
     if bad.size:
         i = int(bad[0])
@@ -132,7 +139,7 @@ def trivial_infeasibility(miqp: MIQP, lo: np.ndarray, hi: np.ndarray) -> str:
     bad = np.flatnonzero(miqp.lbA > miqp.ubA)
     if bad.size:
         return f"row {int(bad[0])} of A has lbA > ubA"
-    zr = zero_rows(miqp)
+    zr = zero_rows(miqp) if zero is None else zero
     bad = np.flatnonzero(zr & ((miqp.lbA > FEAS_TOL) | (miqp.ubA < -FEAS_TOL)))
     if bad.size:
         return f"row {int(bad[0])} of A is all zeros but its bounds exclude 0"
@@ -276,7 +283,7 @@ class FixedBinaryQP:
         x = np.empty(self.miqp.n)
         x[self.b] = beta
         if self.model is None:
-            return QPResult(Status.OPTIMAL, x, self.miqp.objective(x), 0)
+            return QPResult(Status.OPTIMAL, x, objective(self.miqp, x), 0)
         if self._setup_flag < 0:
             return QPResult(Status.SOLVER_ERROR, exitflag=int(self._setup_flag))
         shift = self._Ab_rows @ beta
@@ -294,7 +301,7 @@ class FixedBinaryQP:
         x[self.c] = xc
         if exitflag != EXIT_OPTIMAL and not feasible(self.miqp, x):
             return QPResult(Status.SOLVER_ERROR, exitflag=exitflag)
-        return QPResult(Status.OPTIMAL, x, self.miqp.objective(x), exitflag)
+        return QPResult(Status.OPTIMAL, x, objective(self.miqp, x), exitflag)
 
 
 def feasible(miqp: MIQP, x: np.ndarray, tol: float = FEAS_TOL) -> bool:
@@ -344,18 +351,70 @@ def evaluate_guess(qp: FixedBinaryQP, guess: np.ndarray | None, lo: np.ndarray,
     return res if res.ok else None
 
 
+def objective(miqp: MIQP, x: np.ndarray) -> float:
+    """``miqp.objective(x)`` for a float array ``x`` of shape (n,), with fewer temporaries
+    (the same value: scaling by 0.5 after the products is exact)."""
+    return float(0.5 * (x @ miqp.H @ x) + miqp.f @ x + miqp.c)
+
+
+#: Layouts of ``MIQP.modes`` per ``binary_stage`` (stage rows and columns of each binary).
+_MODE_LAYOUTS: dict[tuple[str, bytes], tuple[np.ndarray, np.ndarray, np.ndarray,
+                                             tuple[int, int]] | None] = {}
+
+
+def mode_layout(stage: np.ndarray):
+    """Where :meth:`MIQP.modes` puts each binary, for ``binary_stage`` ``stage``:
+    ``(positions kept, rows, columns, shape)``, or ``None`` for one row of all binaries
+    (cached)."""
+    key = (stage.dtype.str, stage.tobytes())
+    try:
+        return _MODE_LAYOUTS[key]
+    except KeyError:
+        pass
+    layout = None
+    if stage.size and np.any(stage >= 0):
+        keep = np.flatnonzero(stage >= 0)
+        stages, rows = np.unique(stage[keep], return_inverse=True)
+        count = np.zeros(stages.size, int)
+        cols = np.empty(keep.size, int)
+        for k, r in enumerate(rows.reshape(-1)):
+            cols[k] = count[r]
+            count[r] += 1
+        layout = (keep, rows.reshape(-1), cols, (stages.size, int(count.max())))
+    if len(_MODE_LAYOUTS) >= 64:
+        _MODE_LAYOUTS.clear()
+    _MODE_LAYOUTS[key] = layout
+    return layout
+
+
+def modes(miqp: MIQP, x: np.ndarray, xb: np.ndarray | None = None) -> np.ndarray:
+    """``miqp.modes(x)``, with the stage layout cached per ``binary_stage``; ``xb`` may
+    give ``x[miqp.binary]`` already rounded."""
+    xb = np.rint(x[miqp.binary]).astype(int) if xb is None else xb.astype(int)
+    layout = mode_layout(np.asarray(miqp.binary_stage))
+    if layout is None:
+        return xb.reshape(1, -1)
+    keep, rows, cols, shape = layout
+    out = np.zeros(shape, int)
+    out[rows, cols] = xb[keep]
+    return out
+
+
 def make_solution(miqp: MIQP, status: Status, x: np.ndarray | None = None, *,
-                  nodes: int = 0, backend: str = "", message: str = "") -> Solution:
+                  nodes: int = 0, backend: str = "", message: str = "",
+                  cost: float | None = None, copy: bool = True) -> Solution:
     """A :class:`Solution` with the cost of the original MIQP recomputed at ``x``.
 
     Without a solution status (infeasible, error, time limit without incumbent) the
-    point is dropped and the cost is ``inf``.
+    point is dropped and the cost is ``inf``.  ``cost`` may pass the cost at ``x``
+    already computed (by :func:`objective`); ``copy=False`` hands over ``x`` (a float
+    array of shape (n,) that the caller no longer uses).
     """
     if x is None or not status.has_solution:
         return Solution(status, nodes=int(nodes), backend=backend, message=message)
-    x = np.asarray(x, float).copy()
-    return Solution(status, cost=miqp.objective(x), x=x, modes=miqp.modes(x),
-                    nodes=int(nodes), backend=backend, message=message)
+    x = np.array(x, float) if copy else x
+    return new_solution(status, objective(miqp, x) if cost is None else cost, x,
+                        modes(miqp, x), int(nodes), backend, message)
 
 
 def best_of(*results: QPResult | None) -> QPResult | None:

@@ -23,6 +23,7 @@ import numpy as np
 
 from ..miqp import MIQP
 from . import _qp
+from ._assignments import TreeLayout
 
 #: Curvature added on binaries, relative to the largest diagonal entry of H.
 BINARY_EPS = 1e-6
@@ -39,26 +40,23 @@ class StageTree:
         Positions of the binaries of each group, in branching order.
     lower : numpy.ndarray
         A valid lower bound per assignment (``-inf`` if none).
+    layout : TreeLayout, optional
+        The sorting of ``B`` by ``groups``, if already known (cached).
     """
 
-    def __init__(self, B: np.ndarray, groups: list[np.ndarray], lower: np.ndarray) -> None:
-        self.groups = groups
-        self.depth = len(groups)
-        self.prefix_cols = [np.concatenate(groups[:d]).astype(int) if d else
-                            np.zeros(0, int) for d in range(self.depth + 1)]
-        cols = self.prefix_cols[-1]
-        order = np.lexsort(B[:, cols][:, ::-1].T) if cols.size else np.arange(B.shape[0])
-        self.B, self.lower = B[order], lower[order]
+    def __init__(self, B: np.ndarray, groups: list[np.ndarray], lower: np.ndarray,
+                 layout: TreeLayout | None = None) -> None:
+        # The sorting and the node ranges depend on B and the groups only (``layout``,
+        # cached with the assignments); the bounds of the nodes come from ``lower``.
+        lay = TreeLayout(B, groups) if layout is None else layout
+        self.groups, self.depth, self.prefix_cols = lay.groups, lay.depth, lay.prefix_cols
+        self.B, self.lower = lay.B, lower[lay.order]
         count = self.B.shape[0]
         # starts[d]: first row of every node of depth d (depth 0: the root).
-        self.starts: list[np.ndarray] = [np.zeros(1, int)]
+        self.starts: list[np.ndarray] = lay.starts
         self.min_lower: list[np.ndarray] = [np.array([self.lower.min(initial=np.inf)])]
         for d in range(1, self.depth + 1):
-            c = self.prefix_cols[d]
-            change = np.any(self.B[1:, c] != self.B[:-1, c], axis=1)
-            st = np.flatnonzero(np.concatenate([[True], change])) if count else \
-                np.zeros(0, int)
-            self.starts.append(st)
+            st = self.starts[d]
             self.min_lower.append(np.minimum.reduceat(self.lower, st) if count else st * 0.0)
 
     def children(self, depth: int, start: int, end: int) -> tuple[np.ndarray, np.ndarray,

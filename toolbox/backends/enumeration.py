@@ -26,7 +26,7 @@ from ..errors import BackendError
 from ..miqp import MIQP
 from ..solution import Solution, Status
 from . import _qp
-from ._assignments import admissible_assignments, binary_groups
+from ._assignments import assignments_and_layout
 from ._bounds import EqualityRelaxation
 from ._qp import Deadline, FixedBinaryQP, QPResult, make_solution
 from ._stage_tree import NodeQP, StageTree
@@ -133,13 +133,13 @@ def solve(miqp: MIQP, *, time_limit: float | None = None,
     why = _qp.trivial_infeasibility(miqp, lo, hi)
     if why:
         return make_solution(miqp, Status.INFEASIBLE, backend=NAME, message=why)
-    B = admissible_assignments(miqp, lo, hi, int(max_assignments))
+    B, layout = assignments_and_layout(miqp, lo, hi, int(max_assignments))
     if B.shape[0] == 0:
         return make_solution(miqp, Status.INFEASIBLE, backend=NAME,
                              message="no binary assignment satisfies the logic rows")
     lower = EqualityRelaxation(miqp).lower_bounds(B) if prune else \
         np.full(B.shape[0], -np.inf)
-    tree = StageTree(B, binary_groups(miqp), lower)
+    tree = StageTree(B, layout.groups, lower, layout)
     relax = NodeQP(miqp, lo, hi, options) if prune and tree.depth else None
     leaves = FixedBinaryQP(miqp, options)
     search = _Search(tree, relax, leaves, deadline)
