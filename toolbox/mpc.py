@@ -6,6 +6,7 @@ import logging
 from collections.abc import Mapping
 from dataclasses import replace
 
+import casadi as ca
 import numpy as np
 
 from . import backends
@@ -181,10 +182,30 @@ class HybridMPC:
         out: dict[str, np.ndarray] = {}
         for name, sl in self.stage.v_slices().items():
             out[name] = V[:, sl]
-        X = np.array(self.qp.states(w, pvec)).T
+        X = self._states(w, pvec)
         for name, sl in self.stage.x_slices().items():
             out[name] = X[:, sl]
         return self.chain.invert(out)
+
+    def _states(self, w: np.ndarray, pvec: np.ndarray) -> np.ndarray:
+        """Predicted states (N + 1, nx), through a buffered evaluation built once."""
+        if not hasattr(self, "_state_eval"):
+            fun = self.qp.states
+            if not isinstance(self.qp.w, ca.SX):
+                fun = fun.expand()
+            ws, ps = ca.SX.sym("w", self.qp.w.numel()), ca.SX.sym("p", self.qp.p.numel())
+            flat = ca.Function("state_trajectory", [ws, ps], [ca.densify(ca.vec(fun(ws, ps)))])
+            buf, trigger = flat.buffer()
+            bw, bp = np.zeros(ws.numel()), np.zeros(ps.numel())
+            out = np.zeros(flat.numel_out(0))
+            buf.set_arg(0, memoryview(bw))
+            buf.set_arg(1, memoryview(bp))
+            buf.set_res(0, memoryview(out))
+            self._state_eval = (flat, buf, trigger, bw, bp, out)
+        flat, _, trigger, bw, bp, out = self._state_eval
+        bw[:], bp[:] = w, pvec
+        trigger()
+        return out.reshape(self.horizon + 1, self.stage.nx).copy()
 
     def first_input(self, sol: Solution) -> np.ndarray:
         """The applied inputs (continuous inputs, then binary inputs) at stage 0."""

@@ -42,6 +42,7 @@ class SafetyRows:
     H: np.ndarray
     pairs: np.ndarray          # (k, 2) robot capsule, human capsule
     distances: CapsuleDistance  # all pairs, fields (nr, nh)
+    jacobians: np.ndarray      # (nr, nh, 3, n) of the closest robot axis points, m/rad
 
     @property
     def min_distance(self) -> float:
@@ -68,10 +69,11 @@ def safety_rows(geo: RobotGeometry, S0: np.ndarray, S1: np.ndarray, SR: np.ndarr
     E = np.zeros((cfg.max_pairs, n))
     H = np.full(cfg.max_pairs, PAD_H)
     Jp = point_jacobians(geo, dist)
-    for r, (i, j) in enumerate(pairs):
-        E[r] = dist.normal[i, j] @ Jp[i, j]
-        H[r] = d[i, j] - cfg.d_min
-    return SafetyRows(E, H, pairs, dist)
+    if len(pairs):
+        i, j = pairs[:, 0], pairs[:, 1]
+        E[: len(pairs)] = np.einsum("pk,pkn->pn", dist.normal[i, j], Jp[i, j])
+        H[: len(pairs)] = d[i, j] - cfg.d_min
+    return SafetyRows(E, H, pairs, dist, Jp)
 
 
 def reach_growth(V0: np.ndarray, V1: np.ndarray, v_max: np.ndarray, a_max: np.ndarray,

@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from .config import ControllerConfig
-from .safety import RobotGeometry, SafetyRows, point_jacobians
+from .safety import RobotGeometry, SafetyRows
 
 
 def safety_field_torque(geo: RobotGeometry, rows: SafetyRows, qd: np.ndarray,
@@ -32,7 +32,7 @@ def safety_field_torque(geo: RobotGeometry, rows: SafetyRows, qd: np.ndarray,
     magnitude = np.maximum(1.0 / d - 1.0 / cfg.csf_range, 0.0)
     if not np.any(magnitude > 0):
         return np.zeros(geo.J0.shape[2])
-    Jp = point_jacobians(geo, dist)                      # (nr, nh, 3, n)
+    Jp = rows.jacobians                                  # (nr, nh, 3, n)
     v = Jp @ qd                                          # (nr, nh, 3)
     speed = np.linalg.norm(v, axis=-1)
     cos = np.where(speed > 1e-9, np.einsum("ijk,ijk->ij", v, dist.normal) /

@@ -63,11 +63,19 @@ def drop_implied_rows(miqp: MIQP, tol: float = 1e-9) -> MIQP:
 
 
 def _keep_rows(miqp: MIQP, keep: np.ndarray) -> MIQP:
+    # names are looked up lazily (row_name): building them every control step costs more
+    # than the presolve itself
     meta = dict(miqp.meta)
-    names = meta.get("row_names")
-    if names is not None and len(names) == miqp.m:
-        meta["row_names"] = tuple(names[i] for i in keep)
+    meta["rows"] = np.asarray(meta.get("rows", np.arange(miqp.m)))[keep]
     return miqp.evolve(A=miqp.A[keep], lbA=miqp.lbA[keep], ubA=miqp.ubA[keep], meta=meta)
+
+
+def row_name(miqp: MIQP, i: int) -> str:
+    """Name of row ``i`` of a (possibly presolved) MIQP, from the unrolled problem's rows."""
+    names = miqp.meta.get("row_names")
+    rows = miqp.meta.get("rows")
+    j = int(rows[i]) if rows is not None else i
+    return names[j] if names is not None and j < len(names) else f"row {i}"
 
 
 def presolve(miqp: MIQP) -> MIQP:
