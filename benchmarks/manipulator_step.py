@@ -65,9 +65,10 @@ def main() -> None:
     robot, scenario, cfg = load_robot(args.robot), load_scenario(args.scenario), \
         ControllerConfig()
     t0 = time.perf_counter()
-    metrics, steps = record(robot, scenario, cfg, args.t_max)
+    metrics, _ = run(robot, scenario, "hybrid", cfg, t_max=args.t_max)   # timed, plain
     print(f"{args.robot} on {args.scenario}: {metrics['steps']} steps, task "
           f"{metrics['task_time_s']} s, run took {time.perf_counter() - t0:.1f} s")
+    _, steps = record(robot, scenario, cfg, args.t_max)                 # same run, recorded
     m, s = metrics["step_time_ms"], metrics["solve_time_ms"]
     print(f"whole control step: median {m['median']:.3f}  p99 {m['p99']:.3f}  "
           f"max {m['max']:.3f} ms")
