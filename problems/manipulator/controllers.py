@@ -268,7 +268,7 @@ def one_step_avoidance(robot, cfg: ControllerConfig, q, qd, target, rows,
                        rho: float = 1e4, u_ref=None) -> tuple[np.ndarray, bool]:
     """The myopic corrective acceleration: one step ahead, safety rows softened.
 
-    min  w_q ||q1 - q_f||^2 + w_f ||u||^2 + rho ||s||^2     (u_ref None: towards the target)
+    min  w_q ||q1 - q_f||^2 + w_f ||u||^2 + w_qd ||qd1||^2 + rho ||s||^2   (u_ref None)
     min  ||u - u_ref||^2 + rho ||s||^2                       (else: least correction of u_ref)
     s.t. E (q1 - q) <= H + s, s >= 0, |u| <= a_max, |qd + Ts u| <= v_max, q1 in limits,
 
@@ -282,8 +282,10 @@ def one_step_avoidance(robot, cfg: ControllerConfig, q, qd, target, rows,
     H = np.zeros((n + m, n + m))
     H[n:, n:] = 2 * rho * np.eye(m)
     if u_ref is None:
-        H[:n, :n] = 2 * (cfg.w_q * a * a + cfg.w_f) * np.eye(n)
-        f = np.concatenate([2 * cfg.w_q * a * (q_free - target), np.zeros(m)])
+        # the hybrid's own weights, one step ahead: tracking, acceleration, velocity
+        H[:n, :n] = 2 * (cfg.w_q * a * a + cfg.w_f + cfg.w_qd * Ts * Ts) * np.eye(n)
+        f = np.concatenate([2 * cfg.w_q * a * (q_free - target) + 2 * cfg.w_qd * Ts * qd,
+                            np.zeros(m)])
     else:
         H[:n, :n] = 2 * np.eye(n)
         f = np.concatenate([-2 * np.asarray(u_ref, float), np.zeros(m)])
