@@ -1,0 +1,146 @@
+"""What the exported step needs from a :class:`~toolbox.mpc.HybridMPC` (its *description*).
+
+The description holds the CasADi data function ``p -> (Hreg, freg, H, f, c, A', lbA,
+ubA)`` — the MIQP data of :class:`~toolbox.reductions.parametric.ParametricMIQP` plus the
+regularised cost the Python ``daqp`` backend hands to DAQP
+(:func:`~toolbox.backends._convexify.convexify`) — and the constant layout: simple
+bounds, binaries, the positions of the applied inputs among the stage-0 decisions.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from ..backends._convexify import BINARY_EPS, CONTINUOUS_EPS, convexify
+from ..backends._qp import binary_bounds
+from ..reductions.unroll import n_previous
+from .errors import ExportError
+
+#: Bumped when the generated code changes (part of the regeneration hash).
+GENERATOR_VERSION = "1"
+
+
+@dataclass
+class Description:
+    """The exported controller's data and layout (see the module docstring)."""
+
+    function: ca.Function
+    nx: int
+    n_params: int                 # entries of the parameter vector after x0
+    n: int
+    m: int
+    lbw: np.ndarray
+    ubw: np.ndarray
+    sense: np.ndarray             # DAQP sense of the simple bounds (16 binary, 5 fixed)
+    binary: np.ndarray
+    continuous: np.ndarray
+    u_index: np.ndarray           # positions in w of the applied inputs at stage 0
+    lbx0: np.ndarray
+    ubx0: np.ndarray
+    bias_zero: bool               # only binaries regularised: the leaf is exact
+    horizon: int
+    n_modes_per_stage: int
+    input_names: list[str]
+    state_names: list[str]
+    mode_names: list[str]
+    layout: list = field(default_factory=list)    # (name, shape, size, start) per stage
+    n_stage_params: int = 0
+    previous_index: list[int] = field(default_factory=list)   # positions in w
+    options: dict = field(default_factory=dict)
+
+    def digest(self, extra: bytes = b"") -> str:
+        """Hash of the controller: the function's serialisation, the layout and options."""
+        h = hashlib.sha256()
+        h.update(GENERATOR_VERSION.encode())
+        h.update(self.function.serialize().encode())
+        for a in (self.lbw, self.ubw, self.sense, self.binary, self.u_index, self.lbx0,
+                  self.ubx0):
+            h.update(np.ascontiguousarray(a).tobytes())
+        h.update(json.dumps(self.options, sort_keys=True, default=str).encode())
+        h.update(extra)
+        return h.hexdigest()
+
+
+def _applied_input_index(mpc) -> np.ndarray:
+    """Positions in w of the applied inputs (continuous, then binary) at stage 0."""
+    slices = mpc.stage.v_slices()
+    v0 = np.asarray(mpc.qp.v_index[0])
+    idx = []
+    for v in mpc.system.applied_inputs:
+        if v.name not in slices:
+            raise ExportError(f"the applied input '{v.name}' is not a decision of the "
+                              "reduced problem (the product-factor elimination replaced "
+                              "it); export an mpc built with HybridMPC(..., "
+                              "eliminate=False)")
+        sl = slices[v.name]
+        if sl.stop - sl.start != v.size:
+            raise ExportError(f"the applied input '{v.name}' changed size in the "
+                              "reduction; export with eliminate=False")
+        idx.extend(v0[sl].tolist())
+    return np.asarray(idx, dtype=int)
+
+
+def describe(mpc, params: Mapping | None = None) -> Description:
+    """The description of ``mpc`` (parameters ``params`` give the nominal point at which
+    the regularisation is checked when the Hessian depends on the parameters).
+
+    Raises
+    ------
+    ExportError
+        For a sparse formulation whose applied inputs were eliminated, or a parametric
+        Hessian that needs the continuous regularisation.
+    """
+    data = mpc.data
+    qp = mpc.qp
+    p = ca.SX.sym("p", data.n_p)
+    H, f, c, A, g0, lbg, ubg = data.function(p)
+    H = 0.5 * (H + H.T)
+    lbx0 = np.asarray(mpc.stage.lbx, float)
+    ubx0 = np.asarray(mpc.stage.ubx, float)
+    x_nom = np.clip(np.zeros(mpc.stage.nx), lbx0, ubx0)
+    nominal = data(mpc.parameter_vector(x_nom, params))
+    lo, hi = binary_bounds(nominal)
+    binary = np.asarray(qp.binary, dtype=int)
+    free = binary[lo < hi]
+    Hreg_nom, freg_nom, bias = convexify(nominal, free, BINARY_EPS, CONTINUOUS_EPS)
+    if not ca.depends_on(H, p):
+        Hreg = ca.SX(ca.DM(np.array(Hreg_nom)))
+        freg = f + ca.DM(freg_nom - nominal.f)
+    else:
+        if bias != 0.0:
+            raise ExportError("the Hessian depends on the parameters and has "
+                              "zero-curvature continuous directions: the export only "
+                              "regularises binaries for a parametric Hessian")
+        scale = ca.fmax(1.0, ca.mmax(ca.fabs(ca.diag(H))))
+        e = np.zeros(data.n)
+        e[free] = BINARY_EPS
+        Hreg = H + ca.diag(ca.DM(e)) * scale
+        freg = f - 0.5 * ca.DM(e) * scale
+    outs = [Hreg, freg, H, f, c, A.T, lbg - g0, ubg - g0]
+    fun = ca.Function("data", [p], [ca.densify(o) for o in outs], ["p"],
+                      ["Hreg", "freg", "H", "f", "c", "At", "lbA", "ubA"])
+    lbw, ubw = np.array(qp.lbw, float), np.array(qp.ubw, float)
+    lbw[binary], ubw[binary] = lo, hi
+    sense = np.zeros(data.n, dtype=int)
+    sense[lbw == ubw] = 5
+    sense[free] = 16
+    continuous = np.setdiff1d(np.arange(data.n), binary)
+    v0 = np.asarray(qp.v_index[0])
+    layout = [list(row) for row in mpc._layout()]
+    return Description(
+        function=fun, nx=mpc.stage.nx, n_params=data.n_p - mpc.stage.nx, n=data.n,
+        m=data.m, lbw=lbw, ubw=ubw, sense=sense, binary=binary, continuous=continuous,
+        u_index=_applied_input_index(mpc), lbx0=lbx0, ubx0=ubx0, bias_zero=bias == 0.0,
+        horizon=mpc.horizon, n_modes_per_stage=binary.size // mpc.horizon,
+        input_names=mpc.input_names, state_names=mpc.state_names,
+        mode_names=list(qp.binary_names), layout=layout, n_stage_params=mpc.stage.np_,
+        previous_index=[int(v0[i]) for i, _, use in mpc.stage.switching if use][
+            :n_previous(mpc.stage)],
+        options={"formulation": mpc.formulation, "horizon": mpc.horizon,
+                 "binary_eps": BINARY_EPS, "continuous_eps": CONTINUOUS_EPS})

@@ -1,0 +1,185 @@
+"""Write the C sources of one MPC step (see :mod:`toolbox.export`)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from . import templates
+from .daqp_source import daqp_source, daqp_version
+from .describe import GENERATOR_VERSION, Description, describe
+from .errors import ExportError
+
+META = "meta.json"
+
+
+@dataclass(frozen=True)
+class Generated:
+    """What :func:`generate` did: the folder, its files, the hash, and whether the
+    sources were (re)written (False: the folder already held this controller)."""
+
+    out_dir: Path
+    name: str
+    files: list[str]
+    digest: str
+    regenerated: bool
+
+
+def _c_array(ctype: str, name: str, values) -> str:
+    vals = np.asarray(values).reshape(-1)
+    if vals.size == 0:
+        return f"static const {ctype} {name}[1] = {{0}};"
+    if ctype == "int":
+        body = ", ".join(str(int(v)) for v in vals)
+    else:
+        body = ", ".join("1e30" if v == np.inf else "-1e30" if v == -np.inf else repr(float(v))
+                         for v in vals)
+    return f"static const {ctype} {name}[{vals.size}] = {{{body}}};"
+
+
+def _fill(text: str, values: Mapping[str, object]) -> str:
+    for key, val in values.items():
+        text = text.replace(f"@{key}@", str(val))
+    return text
+
+
+def _test_vectors(mpc, d: Description, states: np.ndarray, params: Mapping | None) -> str:
+    """Test vectors: x0, params (after x0), status, u0, modes, cost of the Python
+    controller (a fresh solve per state, no previous step)."""
+    lines = [str(len(states))]
+    for x0 in states:
+        pvec = mpc.parameter_vector(x0, params)
+        sol = mpc.solve(x0, params)
+        if sol.ok:
+            w = np.asarray(sol.x, float)
+            u, modes, cost, st = w[d.u_index], np.rint(w[d.binary]).astype(int), sol.cost, 0
+        else:
+            u, modes = np.full(d.u_index.size, np.nan), np.full(d.binary.size, -1)
+            cost, st = np.nan, 1 if sol.status.value == "infeasible" else -1
+        nums = [*(repr(float(v)) for v in pvec), str(st), *(repr(float(v)) for v in u),
+                *(str(int(v)) for v in modes), repr(float(cost))]
+        lines.append(" ".join(nums))
+    return "\n".join(lines) + "\n"
+
+
+def default_test_states(mpc, count: int = 20, seed: int = 0) -> np.ndarray:
+    """``count`` initial states uniform in the state box (infinite bounds: +-1)."""
+    lo = np.where(np.isfinite(mpc.stage.lbx), mpc.stage.lbx, -1.0)
+    hi = np.where(np.isfinite(mpc.stage.ubx), mpc.stage.ubx, 1.0)
+    return np.random.default_rng(seed).uniform(lo, hi, size=(count, lo.size))
+
+
+def generate(mpc, out_dir: str | Path, name: str = "hmpc", *,
+             daqp_source_path: str | Path | None = None, params: Mapping | None = None,
+             test_states: np.ndarray | None = None, force: bool = False) -> Generated:
+    """Write the C sources, header, Makefile and test vectors of one step of ``mpc``.
+
+    Parameters
+    ----------
+    mpc : HybridMPC
+        The controller (built with ``eliminate=False`` when an applied input is an
+        eliminated product factor; the export refuses otherwise).
+    out_dir : path
+        Target folder (created).
+    name : str
+        C identifier prefix: ``<name>_step`` in ``<name>.h``.
+    daqp_source_path : path, optional
+        DAQP's sources (see :func:`toolbox.export.daqp_source.daqp_source`); by default
+        the sdist of ``daqp==0.11.*`` cached under ``~/.cache/hmpc``.
+    params : mapping, optional
+        Parameter values for the test vectors and the nominal point.
+    test_states : array (K, nx), optional
+        Initial states of the test vectors (default: 20 seeded random states in the box).
+    force : bool
+        Regenerate even when the folder holds the same controller.
+
+    Returns
+    -------
+    Generated
+        ``regenerated`` is False when the hash of the controller (serialised data
+        function, layout, options, test inputs) matched the folder's ``meta.json``.
+    """
+    if not name.isidentifier():
+        raise ExportError(f"name must be a C identifier, got {name!r}")
+    out = Path(out_dir)
+    d = describe(mpc, params)
+    states = default_test_states(mpc) if test_states is None else np.atleast_2d(
+        np.asarray(test_states, float))
+    extra = json.dumps({"name": name, "params": params or {}}, sort_keys=True,
+                       default=lambda a: np.asarray(a).tolist()).encode() + states.tobytes()
+    extra += "".join((templates.HEADER, templates.STEP, templates.CHECK,
+                      templates.MAKEFILE)).encode()
+    digest = d.digest(extra)
+    meta_path = out / META
+    if not force and meta_path.is_file():
+        try:
+            old = json.loads(meta_path.read_text())
+        except json.JSONDecodeError:
+            old = {}
+        if old.get("hash") == digest and all((out / f).is_file() for f in old.get("files", [])):
+            return Generated(out, name, old["files"], digest, False)
+    src = daqp_source(daqp_source_path)
+    out.mkdir(parents=True, exist_ok=True)
+    if (out / "daqp").exists():
+        shutil.rmtree(out / "daqp")
+    shutil.copytree(src / "include", out / "daqp" / "include")
+    shutil.copytree(src / "src", out / "daqp" / "src")
+    daqp_files = sorted(str(p.relative_to(out)) for p in (out / "daqp").rglob("*")
+                        if p.is_file())
+    _write_data(d, out, name)
+    values = _values(d, name, daqp_version(src))
+    (out / f"{name}.h").write_text(_fill(templates.HEADER, values))
+    (out / f"{name}.c").write_text(_fill(templates.STEP, values))
+    (out / f"{name}_check.c").write_text(_fill(templates.CHECK, values))
+    (out / "Makefile").write_text(_fill(templates.MAKEFILE, values))
+    (out / "testvectors.txt").write_text(_test_vectors(mpc, d, states, params))
+    files = [f"{name}.h", f"{name}.c", f"{name}_data.c", f"{name}_data.h",
+             f"{name}_check.c", "Makefile", "testvectors.txt", "FILES.txt", META, *daqp_files]
+    (out / "FILES.txt").write_text("\n".join(files) + "\n")
+    meta = {"hash": digest, "name": name, "generator": GENERATOR_VERSION,
+            "daqp_version": daqp_version(src), "nx": d.nx, "n_params": d.n_params,
+            "nu": int(d.u_index.size), "nb": int(d.binary.size), "n": d.n, "m": d.m,
+            "horizon": d.horizon, "modes_per_stage": d.n_modes_per_stage,
+            "input_names": d.input_names, "state_names": d.state_names,
+            "mode_names": d.mode_names, "layout": d.layout,
+            "n_stage_params": d.n_stage_params, "previous_index": d.previous_index,
+            "options": d.options, "files": files}
+    meta_path.write_text(json.dumps(meta, indent=1, default=lambda a: np.asarray(a).tolist()))
+    return Generated(out, name, files, digest, True)
+
+
+def _write_data(d: Description, out: Path, name: str) -> None:
+    """CasADi code generation of the data function as ``<name>_data``."""
+    p = ca.SX.sym("p", d.function.numel_in(0))
+    fun = ca.Function(f"{name}_data", [p], d.function.call([p]), ["p"],
+                      d.function.name_out())
+    cg = ca.CodeGenerator(f"{name}_data.c", {"with_header": True})
+    cg.add(fun)
+    cg.generate(str(out) + "/")
+
+
+def _values(d: Description, name: str, version: str) -> dict[str, object]:
+    """The template placeholders."""
+    consts = "\n".join([
+        _c_array("double", "LBW", d.lbw), _c_array("double", "UBW", d.ubw),
+        _c_array("int", "BIN", d.binary),
+        _c_array("int", "CONT", d.continuous), _c_array("int", "U_IDX", d.u_index),
+        _c_array("double", "LBX0", d.lbx0), _c_array("double", "UBX0", d.ubx0)])
+    prev = len(d.previous_index)
+    is_bin = np.zeros(d.n, dtype=int)
+    is_bin[d.binary] = 1
+    return {"IS_BIN": ", ".join(map(str, is_bin)), "NAME": name, "NAME_U": name.upper(),
+            "GEN": GENERATOR_VERSION, "NX": d.nx,
+            "NPARAMS": d.n_params, "NU": d.u_index.size, "NB": d.binary.size,
+            "HORIZON": d.horizon, "N": d.n, "M": d.m, "NC": d.continuous.size,
+            "BIAS_ZERO": int(d.bias_zero), "CONSTANTS": consts,
+            "SZ_W": d.function.sz_w(), "SZ_IW": d.function.sz_iw(),
+            "STATES": ", ".join(d.state_names), "INPUTS": ", ".join(d.input_names),
+            "NSTAGE": d.n_stage_params, "NPREV": prev, "NBS": d.n_modes_per_stage,
+            "DAQP_VERSION": version}

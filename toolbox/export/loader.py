@@ -1,0 +1,97 @@
+"""Load a built export as a Python controller (ctypes on ``lib<name>.so``)."""
+
+from __future__ import annotations
+
+import ctypes
+import json
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+
+from ..mpc import _per_stage
+from .errors import ExportError
+
+_D = ctypes.POINTER(ctypes.c_double)
+_I = ctypes.POINTER(ctypes.c_int)
+
+
+class ExportedController:
+    """The compiled step with the call of :meth:`toolbox.mpc.HybridMPC.step`.
+
+    ``step(x0, params)`` returns ``(u0, modes, cost)``: ``modes`` is (N, binaries per
+    stage), ``u0`` NaN and ``cost`` NaN when the step found no solution (``status`` holds
+    the C return code).  Like the Python controller it remembers the applied switching
+    binaries for the next step; :meth:`reset` forgets them.  Not thread-safe (the C step
+    uses static buffers).
+    """
+
+    def __init__(self, out_dir: str | Path) -> None:
+        out = Path(out_dir)
+        meta_path = out / "meta.json"
+        if not meta_path.is_file():
+            raise ExportError(f"{out} has no meta.json; run toolbox.export.generate")
+        self.meta = meta = json.loads(meta_path.read_text())
+        self.name = meta["name"]
+        lib_path = out / f"lib{self.name}.so"
+        if not lib_path.is_file():
+            raise ExportError(f"{lib_path} is missing; run toolbox.export.build({out!s})")
+        self._lib = ctypes.CDLL(str(lib_path.resolve()))
+        self._step = getattr(self._lib, f"{self.name}_step")
+        self._step.argtypes = [_D, _D, _D, _I, _D]
+        self._step.restype = ctypes.c_int
+        self._solution = getattr(self._lib, f"{self.name}_solution")
+        self._solution.argtypes = [_D]
+        self.nx, self.n_params = meta["nx"], meta["n_params"]
+        self.nu, self.nb, self.horizon = meta["nu"], meta["nb"], meta["horizon"]
+        self._x0 = np.zeros(self.nx)
+        self._par = np.zeros(max(self.n_params, 1))
+        self._u = np.zeros(max(self.nu, 1))
+        self._modes = np.zeros(max(self.nb, 1), dtype=np.intc)
+        self._cost = np.zeros(1)
+        self._w = np.zeros(meta["n"])
+        self._prev: np.ndarray | None = None
+        self.status = 0
+
+    def raw_step(self, x0, params_vector) -> tuple[np.ndarray, np.ndarray, float]:
+        """One C step with the parameter vector after x0 given explicitly."""
+        self._x0[:] = np.asarray(x0, float).reshape(-1)
+        if self.n_params:
+            self._par[:] = np.asarray(params_vector, float).reshape(-1)
+        self.status = self._step(self._x0.ctypes.data_as(_D), self._par.ctypes.data_as(_D),
+                                 self._u.ctypes.data_as(_D),
+                                 self._modes.ctypes.data_as(_I),
+                                 self._cost.ctypes.data_as(_D))
+        modes = self._modes[:self.nb].reshape(self.horizon, -1).copy()
+        return self._u[:self.nu].copy(), modes, float(self._cost[0])
+
+    def params_vector(self, params: Mapping | None = None) -> np.ndarray:
+        """The parameter vector after x0 (stage parameters, previous binaries, flag)."""
+        params = params or {}
+        N = self.horizon
+        P = np.zeros((N + 1, self.meta["n_stage_params"]))
+        for name, shape, size, start in self.meta["layout"]:
+            if name not in params:
+                raise ExportError(f"parameter '{name}' has no value")
+            P[:, start:start + size] = _per_stage(name, params[name], tuple(shape), N)
+        nprev = len(self.meta["previous_index"])
+        prev = np.zeros(nprev) if self._prev is None else self._prev
+        on = 0.0 if self._prev is None else 1.0
+        return np.concatenate([P.reshape(-1), prev, [on]])
+
+    def step(self, x0, params: Mapping | None = None) -> tuple[np.ndarray, np.ndarray, float]:
+        """One receding-horizon step: ``(u0, modes, cost)``; remembers the switching."""
+        out = self.raw_step(x0, self.params_vector(params))
+        if self.status == 0:
+            self._solution(self._w.ctypes.data_as(_D))
+            self._prev = self._w[self.meta["previous_index"]].copy()
+        return out
+
+    def reset(self) -> None:
+        """Forget the previous step."""
+        self._prev = None
+
+
+def load(out_dir: str | Path) -> ExportedController:
+    """The built controller in ``out_dir`` (see :class:`ExportedController`)."""
+    return ExportedController(out_dir)
