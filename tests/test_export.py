@@ -129,3 +129,13 @@ def test_eliminated_input_is_refused():
 
     mpc = _mpc()
     assert _applied_input_index(mpc).tolist() == [0]
+
+
+def test_cli_export_writes_sources(exported, tmp_path, capsys):
+    from toolbox.cli import main
+
+    out = tmp_path / "cli"
+    assert main(["export", "bemporad_morari", "--horizon", "3", "--out", str(out),
+                 "--no-build"]) == 0
+    assert "wrote" in capsys.readouterr().out
+    assert (out / "bemporad_morari.h").is_file() and (out / "Makefile").is_file()

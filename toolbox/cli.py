@@ -3,6 +3,8 @@
     hmpc solve FILE|NAME [problem options] [--backend B] [--formulation F] [--json]
     hmpc simulate FILE|NAME [problem options] [--steps K] [--out DIR]
     hmpc inspect FILE|NAME [problem options]      big-M provenance and MLD matrices
+    hmpc export FILE|NAME [problem options] --out DIR [--name C] [--no-build]
+                                                  one MPC step as C (docs/export.md)
     hmpc backends                                 installed MIQP backends
 
 A problem file declares its own options (``OPTIONS``); ``hmpc solve FILE --help`` lists
@@ -21,7 +23,7 @@ import numpy as np
 from .errors import HybridError
 from .problem_file import load_problem_module, options_of
 
-PROBLEM_COMMANDS = ("solve", "simulate", "inspect")
+PROBLEM_COMMANDS = ("solve", "simulate", "inspect", "export")
 
 
 def _common(parser: argparse.ArgumentParser) -> None:
@@ -48,6 +50,15 @@ def _problem_parser(command: str, spec: str, module) -> argparse.ArgumentParser:
     if command == "simulate":
         parser.add_argument("--out", default=None, help="folder for metrics, trajectory, figure")
         parser.add_argument("--quiet", action="store_true", help="no progress line")
+    if command == "export":
+        parser.add_argument("--out", required=True, help="folder for the C sources")
+        parser.add_argument("--name", default=None,
+                            help="C prefix of <name>_step (default: the problem's name)")
+        parser.add_argument("--daqp-source", default=None,
+                            help="DAQP 0.11 source tree or sdist (default: pip download, "
+                                 "cached in ~/.cache/hmpc)")
+        parser.add_argument("--no-build", action="store_true",
+                            help="only write the sources (no make, no make check)")
     return parser
 
 
@@ -117,6 +128,23 @@ def cmd_inspect(module, args, opts) -> int:
     return 0
 
 
+def cmd_export(module, args, opts) -> int:
+    """Write (and build and check) the C code of one MPC step."""
+    from . import export
+
+    args.no_eliminate = True           # the applied inputs stay decisions (exact)
+    problem, mpc = _build(module, args, opts)
+    name = args.name or problem.name
+    gen = export.generate(mpc, args.out, name, daqp_source_path=args.daqp_source,
+                          params=problem.params_at(0))
+    print(f"{'wrote' if gen.regenerated else 'unchanged (same hash)'}: {gen.out_dir} "
+          f"({len(gen.files)} files, hash {gen.digest[:12]})")
+    if not args.no_build:
+        log = export.build(args.out, check=True)
+        print(log.strip().splitlines()[-1])
+    return 0
+
+
 def cmd_backends() -> int:
     """List the MIQP backends and whether they are installed."""
     from .backends import BACKENDS, available_backends
@@ -134,7 +162,8 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     top = argparse.ArgumentParser(prog="hmpc", description=__doc__.split("\n")[0],
                                   add_help=False)
-    top.add_argument("command", nargs="?", help="solve, simulate, inspect, backends")
+    top.add_argument("command", nargs="?",
+                     help="solve, simulate, inspect, export, backends")
     top.add_argument("-h", "--help", action="store_true")
     known, rest = top.parse_known_args(argv[:1])
     if known.command in (None,) or (known.help and not known.command):
@@ -152,8 +181,8 @@ def main(argv: list[str] | None = None) -> int:
             module = load_problem_module(spec)
             opts = options_of(module)
             args = _problem_parser(known.command, spec, module).parse_args(argv[2:])
-            return {"solve": cmd_solve, "simulate": cmd_simulate,
-                    "inspect": cmd_inspect}[known.command](module, args, opts)
+            return {"solve": cmd_solve, "simulate": cmd_simulate, "inspect": cmd_inspect,
+                    "export": cmd_export}[known.command](module, args, opts)
         from . import extensions
 
         return extensions.dispatch(known.command, argv[1:])
