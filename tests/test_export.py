@@ -124,11 +124,23 @@ def test_regeneration_skipped_when_unchanged(exported):
     assert "bm.h" in listed and all((out / f).is_file() for f in listed)
 
 
-def test_eliminated_input_is_refused():
+def test_applied_input_is_the_first_stage_decision():
     from toolbox.export.describe import _applied_input_index
 
     mpc = _mpc()
     assert _applied_input_index(mpc).tolist() == [0]
+
+
+def test_missing_compiler_names_the_fix(tmp_path, monkeypatch):
+    (tmp_path / "Makefile").write_text("all:\n")
+    monkeypatch.setattr(shutil, "which", lambda tool: None)
+    with pytest.raises(export.ExportError, match="install"):
+        export.build(tmp_path)
+
+
+def test_bad_daqp_source_path(tmp_path):
+    with pytest.raises(export.ExportError, match="no DAQP C sources"):
+        export.daqp_source(tmp_path)
 
 
 def test_cli_export_writes_sources(exported, tmp_path, capsys):

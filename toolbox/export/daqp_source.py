@@ -70,7 +70,7 @@ def daqp_source(path: str | os.PathLike | None = None, *, download: bool = True)
                           f"--no-binary :all: '{DAQP_SPEC}' -d {root}` or pass daqp_source=")
     root.mkdir(parents=True, exist_ok=True)
     cmd = [sys.executable, "-m", "pip", "download", "--no-deps", "--no-binary", ":all:",
-           DAQP_SPEC, "-d", str(root)]
+           "--retries", "1", "--timeout", "20", DAQP_SPEC, "-d", str(root)]
     try:
         run = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     except (OSError, subprocess.TimeoutExpired) as err:
