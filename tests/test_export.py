@@ -151,3 +151,15 @@ def test_cli_export_writes_sources(exported, tmp_path, capsys):
                  "--no-build"]) == 0
     assert "wrote" in capsys.readouterr().out
     assert (out / "bemporad_morari.h").is_file() and (out / "Makefile").is_file()
+
+
+def test_changed_controller_regenerates(exported, tmp_path):
+    p = build_problem(3)
+    mpc = HybridMPC(p.system, p.cost, 3, eliminate=False)
+    states = np.array([[1.0, 0.0], [2.0, -1.0]])
+    first = export.generate(mpc, tmp_path, "bm3", test_states=states)
+    same = export.generate(mpc, tmp_path, "bm3", test_states=states)
+    other = HybridMPC(p.system, p.cost, 4, eliminate=False)
+    changed = export.generate(other, tmp_path, "bm3", test_states=states)
+    assert first.regenerated and not same.regenerated and changed.regenerated
+    assert first.digest == same.digest != changed.digest
