@@ -39,10 +39,11 @@ def record(robot, scenario, cfg, t_max):
     orig = C.HybridController.command
 
     def command(self, t, q, qd, target, human):
-        params, _ = self.parameters(q, qd, target, human)
+        params, _, _ = self.parameters(q, qd, target, human)
         x0 = np.concatenate([np.clip(q, robot.q_lower, robot.q_upper),
                              np.clip(qd, -robot.v_max, robot.v_max)])
-        steps.append((x0, params, None if self.mpc._prev is None else self.mpc._prev.copy()))
+        previous, _ = self.mpc.memory
+        steps.append((x0, params, None if previous is None else previous.copy()))
         return orig(self, t, q, qd, target, human)
 
     C.HybridController.command = command

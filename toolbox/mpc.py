@@ -238,6 +238,19 @@ class HybridMPC:
         self._prev, self._warm = None, None
 
     @property
+    def memory(self) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """What a step carries to the next: ``(previous binaries, shifted warm start)``.
+
+        Assignable, so that controllers over the same modes (e.g. a recovery problem
+        solved when the main one is infeasible) can hand it to each other.
+        """
+        return self._prev, self._warm
+
+    @memory.setter
+    def memory(self, value: tuple[np.ndarray | None, np.ndarray | None]) -> None:
+        self._prev, self._warm = value
+
+    @property
     def input_names(self) -> list[str]:
         """Labels of the applied input vector."""
         return [v.label(i) for v in self.system.applied_inputs for i in range(v.size)]

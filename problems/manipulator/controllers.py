@@ -140,8 +140,8 @@ class HybridController(Controller):
             self._ee_key, self._ee_target = key, self.robot.snapshot(target).ee_position
         return self._ee_target
 
-    def parameters(self, q, qd, target, human) -> tuple[dict, dict]:
-        """The MIQP parameters of this step and diagnostics."""
+    def parameters(self, q, qd, target, human) -> tuple[dict, dict, object]:
+        """The MIQP parameters of this step, diagnostics, and the safety rows."""
         c, robot = self.cfg, self.robot
         swept, too_fast = swept_volumes(human, c.horizon_s, allow_shift=not c.stagewise_swept)
         geo = robot_geometry(robot, q)
@@ -160,18 +160,17 @@ class HybridController(Controller):
         params = {"u_nom": u_nom, "u_dodge": u_dodge, "q_f": target, "q_now": q,
                   "E": rows.E, "H": H}
         info = {"swept_distance": rows.min_distance, "pairs": int(len(rows.pairs)),
-                "q_ev": q_ev, "human_too_fast": too_fast, "_rows": rows}
-        return params, info
+                "q_ev": q_ev, "human_too_fast": too_fast}
+        return params, info, rows
 
     def command(self, t, q, qd, target, human) -> Command:
         c = self.cfg
-        params, info = self.parameters(q, qd, target, human)
+        params, info, rows = self.parameters(q, qd, target, human)
         x0 = np.concatenate([np.clip(q, self.robot.q_lower, self.robot.q_upper),
                              np.clip(qd, -self.robot.v_max, self.robot.v_max)])
         self.steps += 1
         if self.solver_fault is not None and self.solver_fault(self.steps):
             info["status"] = "injected_fault"
-            info.pop("_rows")
             log.warning("t=%.2f s: solver fault injected; braking", t)
             self.mpc.reset()
             return Command(self.brake(qd), "fallback", 0.0, True, info)
@@ -179,30 +178,26 @@ class HybridController(Controller):
         info["status"] = sol.status.value
         info["nodes"] = sol.nodes
         if sol.status is Status.OPTIMAL:
-            info.pop("_rows")
             return Command(self._applied(sol, params), self._mode(sol), sol.solve_time_s,
                            False, info)
         if sol.status is Status.TIME_LIMIT_FEASIBLE:
             # an incumbent satisfies every row, safety included: apply it, flag it
             log.warning("t=%.2f s: MIQP over its time budget; applying the incumbent", t)
-            info.pop("_rows")
-            sol = _with_variables(self.mpc, sol, x0, params)
             return Command(self._applied(sol, params), self._mode(sol), sol.solve_time_s,
                            True, info)
-        return self._fallback(t, x0, q, qd, target, params, sol, info)
+        return self._fallback(t, x0, q, qd, target, params, rows, sol, info)
 
-    def _fallback(self, t, x0, q, qd, target, params, sol, info) -> Command:
+    def _fallback(self, t, x0, q, qd, target, params, rows, sol, info) -> Command:
         """No MIQP answer within the hard safety rows (the clearance is already below the
         margin, or the solver failed): the recovery MIQP with slacked rows, else the
         one-step evasive QP, else a braking stop."""
-        rows = info.pop("_rows")
         if sol.status is Status.INFEASIBLE:
-            self.recovery._prev, self.recovery._warm = self.mpc._prev, self.mpc._warm
+            self.recovery.memory = self.mpc.memory
             _, rec = self.recovery.step(x0, params, time_limit=self.cfg.time_budget)
             if rec.status is Status.OPTIMAL:
                 info["status"] = "recovery"
                 info["slack_m"] = float(np.max(rec.variables["slack"]))
-                self.mpc._prev, self.mpc._warm = self.recovery._prev, self.recovery._warm
+                self.mpc.memory = self.recovery.memory
                 return Command(self._applied(rec, params), self._mode(rec),
                                sol.solve_time_s + rec.solve_time_s, True, info)
         u, ok = one_step_avoidance(self.robot, self.cfg, q, qd, target, rows)
@@ -222,14 +217,6 @@ class HybridController(Controller):
         un, ud = params["u_nom"][0], params["u_dodge"][0]
         f = sol.variables["f"][0]
         return un + d1 * (ud - un) + d2 * (f - un)
-
-
-def _with_variables(mpc, sol, x0, params):
-    from dataclasses import replace
-
-    if sol.variables:
-        return sol
-    return replace(sol, variables=mpc.trajectories(sol.x, mpc.parameter_vector(x0, params)))
 
 
 class BaselineController(Controller):
