@@ -54,8 +54,7 @@ def pwa(sys, regions: list[PWARegion], x: ca.SX, u: ca.SX | None = None, *,
     nx = x.numel()
     nu = 0 if u is None else u.numel()
     ny = None
-    terms = []
-    deltas = []
+    pieces = []
     for i, reg in enumerate(regions):
         A = _mat(reg.A, ny, nx, f"region {i} A")
         ny = A.shape[0]
@@ -72,23 +71,19 @@ def pwa(sys, regions: list[PWARegion], x: ca.SX, u: ca.SX | None = None, *,
             if not nu:
                 raise ModelError(f"region {i} has G but no input u was given to pwa()")
             lhs = lhs + ca.mtimes(ca.DM(_mat(reg.G, H.shape[0], nu, f"region {i} G")), u)
-        d = sys._add(f"{name}_d{i}", 1, 0.0, 1.0, Kind.AUX_BINARY, origin=f"pwa region {i}")
-        deltas.append(d)
-        sys.indicator(lhs, 0.0, binary=d, mode="implies", eps=0.0, name=f"{name}_region{i}")
         affine = ca.mtimes(ca.DM(A), x) + ca.DM(f)
         if nu:
             affine = affine + ca.mtimes(ca.DM(B), u)
-        terms.append(sys.product(d, affine, name=f"{name}_z{i}"))
+        pieces.append((lhs, affine))
+    deltas = []
+    for i, (lhs, _) in enumerate(pieces):
+        d = sys._add(f"{name}_d{i}", 1, 0.0, 1.0, Kind.AUX_BINARY, origin=f"pwa region {i}")
+        deltas.append(d)
+        sys.indicator(lhs, 0.0, binary=d, mode="implies", eps=0.0, name=f"{name}_region{i}")
     sys.add_logic(ExactlyOne(*[Lit(d) for d in deltas]), name=f"{name}_one_region")
-    sys.evaluation.append(("pwa", [f"{name}_d{i}" for i in range(len(regions))],
-                           [sys.indicators[-len(regions) + i].g for i in range(len(regions))]))
-    # the pwa rule must run before the products that use its binaries
-    _move_pwa_rule_before_products(sys, [f"{name}_z{i}" for i in range(len(regions))])
+    # the rule that picks the region is declared before the products that use its binaries
+    sys.evaluation.append(("pwa", [f"{name}_d{i}" for i in range(len(pieces))],
+                           [lhs for lhs, _ in pieces]))
+    terms = [sys.product(d, affine, name=f"{name}_z{i}")
+             for i, (d, (_, affine)) in enumerate(zip(deltas, pieces, strict=True))]
     return sum(terms[1:], terms[0])
-
-
-def _move_pwa_rule_before_products(sys, product_names: list[str]) -> None:
-    rule = sys.evaluation.pop()
-    first = min(i for i, r in enumerate(sys.evaluation)
-                if r[0] == "product" and r[1] in product_names)
-    sys.evaluation.insert(first, rule)
