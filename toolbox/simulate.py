@@ -93,12 +93,7 @@ def simulate(mpc: HybridMPC, x0, steps: int, *, plant: HybridSystem | Plant | No
     progress : bool
         Print a progress line on stderr.
     """
-    if isinstance(plant, ca.Function):
-        fun = plant
-        plant = lambda x, u, k: np.array(fun(x, u)).reshape(-1)  # noqa: E731
-    plant_sys = plant if isinstance(plant, HybridSystem) else mpc.system
-    stepper = SystemStep(plant_sys) if not callable(plant) or isinstance(plant, HybridSystem) \
-        else None
+    step_plant = _plant_step(plant, mpc.system)
     get_params = params if callable(params) else (lambda k: params or {})
     x = np.asarray(x0, float).reshape(-1)
     xs, us, modes, costs, times, status, nodes = [x], [], [], [], [], [], []
@@ -109,7 +104,7 @@ def simulate(mpc: HybridMPC, x0, steps: int, *, plant: HybridSystem | Plant | No
         if not sol.ok:
             log.warning("step %d: %s, applying zero input", k, sol.status.value)
             u = np.zeros_like(u)
-        x = stepper(x, u, _stage0(p)) if stepper else np.asarray(plant(x, u, k), float)
+        x = step_plant(x, u, k, p)
         xs.append(x)
         us.append(u)
         modes.append(sol.modes[0] if sol.ok and sol.modes.size else np.zeros(0))
@@ -126,6 +121,16 @@ def simulate(mpc: HybridMPC, x0, steps: int, *, plant: HybridSystem | Plant | No
     M = np.array([np.pad(m, (0, width - m.size)) for m in modes]) if modes else np.zeros((0, 0))
     return SimulationLog(np.array(xs), np.array(us), M, np.array(costs), np.array(times),
                          status, np.array(nodes), mpc.state_names, mpc.input_names)
+
+
+def _plant_step(plant, system: HybridSystem) -> Callable:
+    """``(x, u, k, params) -> x_next`` for any accepted kind of plant."""
+    if plant is None or isinstance(plant, HybridSystem):
+        stepper = SystemStep(plant or system)
+        return lambda x, u, k, p: stepper(x, u, _stage0(p))
+    if isinstance(plant, ca.Function):
+        return lambda x, u, k, p: np.array(plant(x, u)).reshape(-1)
+    return lambda x, u, k, p: np.asarray(plant(x, u, k), float)
 
 
 def _stage0(p: Mapping) -> dict:
