@@ -38,13 +38,16 @@ class RunLog:
     phase: list = field(default_factory=list)
 
 
-def true_distance(robot, q0, qd0, u, human_at, t: float, Ts: float) -> float:
-    """Smallest true robot-human distance over [t, t + Ts], sampled at SUBSTEPS instants."""
+def true_distance(robot, q0, qd0, u, human_at, t: float, Ts: float, human0=None) -> float:
+    """Smallest true robot-human distance over [t, t + Ts], sampled at SUBSTEPS instants.
+
+    ``human0``, the human at ``t`` if the caller has it already, saves one evaluation.
+    """
     best = np.inf
     for i in range(SUBSTEPS + 1):
         tau = Ts * i / SUBSTEPS
         q = q0 + tau * qd0 + 0.5 * tau ** 2 * u
-        h = human_at(t + tau)
+        h = human0 if i == 0 and human0 is not None else human_at(t + tau)
         g = robot.snapshot(q)
         d = fast_pairwise_capsule_distance(g.P0, g.P1, g.radii, h.P0, h.P1, h.radii).distance
         best = min(best, float(d.min()))
@@ -92,7 +95,7 @@ def run(robot, scenario, controller: str = "hybrid", cfg: ControllerConfig | Non
         cmd = ctrl.command(t, q, qd, task.target, human)
         step_ms = (time.perf_counter() - t0) * 1e3
         u = np.clip(cmd.u, -robot.a_max, robot.a_max)
-        dist = true_distance(robot, q, qd, u, scenario.state, t, Ts)
+        dist = true_distance(robot, q, qd, u, scenario.state, t, Ts, human)
         v_r = robot_speed(robot, q, qd)
         _record(log, t, u, cmd, dist, iso.protective_distance(v_r), step_ms, task.phase)
         q = q + Ts * qd + 0.5 * Ts ** 2 * u
