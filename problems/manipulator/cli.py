@@ -122,6 +122,10 @@ def compare_command(argv: list[str]) -> int:
     (out / "comparison.md").write_text(table)
     print(table)
     print(f"wrote {out}/comparison.md, comparison.json and one folder per controller")
+    from .report import write_report
+
+    write_report(out, results, list(robot.actuated))
+    print(f"wrote {out}/report.md, report.html and compare.png (all controllers)")
     return 0
 
 

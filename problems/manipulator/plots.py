@@ -1,14 +1,27 @@
-"""Figures of a manipulator run (matplotlib, PNG): the paper's Fig. 5 and the audit."""
+"""Figures of a manipulator run (matplotlib, PNG): the paper's Fig. 5 and the audit.
+
+Every time axis is in s, joint positions in rad (m for a prismatic joint), distances in m
+and computation times in ms. The background of the time plots is shaded by the mode the
+controller applied at each step (:data:`MODE_COLORS`), as in the paper's Fig. 5.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
+#: background colour of each mode, shared by every controller's figures
 MODE_COLORS = {"nominal": "#d9ead3", "soft": "#fff2cc", "hard": "#f4cccc",
-               "avoidance": "#f4cccc", "scaled": "#fff2cc", "stopped": "#cccccc",
+               "avoidance": "#fce5cd", "scaled": "#cfe2f3", "stopped": "#cccccc",
                "fallback": "#b4a7d6"}
+_UNKNOWN_MODE = "#eeeeee"
+#: sizes for a figure that goes into a two-column paper at full width
+_STYLE = {"font.size": 9, "axes.titlesize": 9, "axes.labelsize": 9, "legend.fontsize": 8,
+          "xtick.labelsize": 8, "ytick.labelsize": 8, "axes.grid": True, "grid.alpha": 0.3,
+          "grid.linewidth": 0.5, "savefig.dpi": 200}
+_WIDTH = 7.0  # in
 
 
 def _plt():
@@ -20,84 +33,233 @@ def _plt():
     return plt
 
 
-def mode_bands(ax, t: np.ndarray, modes: list[str], Ts: float) -> None:
-    """Shade the background by the active mode."""
+def mode_bands(ax, t: np.ndarray, modes: Sequence[str], Ts: float) -> None:
+    """Shade the background of ``ax`` by the active mode.
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+        Axes with time (s) on x.
+    t : array, shape (steps,)
+        Start time of each step, s.
+    modes : sequence of str
+        Mode applied at each step.
+    Ts : float
+        Sample time, s (a step's band runs from ``t[k]`` to ``t[k] + Ts``).
+    """
     if not len(t):
         return
     start = 0
     for k in range(1, len(modes) + 1):
         if k == len(modes) or modes[k] != modes[start]:
-            ax.axvspan(t[start], t[k - 1] + Ts, color=MODE_COLORS.get(modes[start], "#eeeeee"),
+            ax.axvspan(t[start], t[k - 1] + Ts, color=MODE_COLORS.get(modes[start], _UNKNOWN_MODE),
                        lw=0, zorder=0)
             start = k
 
 
-def _legend_patches(modes: list[str]):
+def mode_patches(modes: Sequence[str]) -> list:
+    """Legend entries ``mode: <name>`` for the modes in ``modes`` (first-seen order)."""
     from matplotlib.patches import Patch
 
-    return [Patch(color=MODE_COLORS.get(m, "#eeeeee"), label=m) for m in dict.fromkeys(modes)]
+    return [Patch(color=MODE_COLORS.get(m, _UNKNOWN_MODE), label=f"mode: {m}")
+            for m in dict.fromkeys(modes)]
+
+
+def _mode_order(metrics: Mapping, modes: Sequence[str]) -> list[str]:
+    """The controller's modes in its own order, then any other mode seen in the run."""
+    return list(dict.fromkeys([*metrics.get("mode_fraction", {}), *modes]))
+
+
+def _time_axis(ax, t: np.ndarray, Ts: float) -> None:
+    ax.set_xlim(0.0, float(t[-1]) + Ts if len(t) else 1.0)
+
+
+def _joint_lines(ax, t: np.ndarray, q: np.ndarray, joint_names: Sequence[str]) -> list:
+    lines = []
+    for i in range(q.shape[1]):
+        label = joint_names[i] if i < len(joint_names) else f"q{i + 1}"
+        lines += ax.plot(t, q[:, i], lw=1.2, label=label, zorder=2)
+    ax.set_ylabel("joint position (rad)")
+    return lines
+
+
+def _outside_legend(ax, handles: list, title: str | None = None) -> None:
+    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0,
+              frameon=False, title=title)
+
+
+def _title(metrics: Mapping) -> str:
+    tt = metrics.get("task_time_s")
+    done = f"task done in {tt:.2f} s" if metrics.get("completed") and tt is not None \
+        else "task not completed"
+    return f"{metrics['controller']}: {done}"
 
 
 def save_figures(out: Path, log, metrics: dict, joint_names: list[str]) -> list[Path]:
-    """joints.png, modes.png, distance.png, solve_times.png in ``out``."""
+    """Write joints.png, modes.png, distance.png and solve_times.png into ``out``.
+
+    Parameters
+    ----------
+    out : pathlib.Path
+        Existing output folder.
+    log : RunLog
+        The run's records (:class:`problems.manipulator.run.RunLog`, or the same fields
+        read back from trajectory.npz by :func:`problems.manipulator.report.load_run`).
+    metrics : dict
+        The run's metrics (``Ts``, ``controller``, ``robot``, ``scenario``, ...).
+    joint_names : list of str
+        Names of the actuated joints, in ``q`` order.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files written.
+    """
     plt = _plt()
     out = Path(out)
-    t = np.asarray(log.t)
-    Ts = metrics["Ts"]
-    q = np.asarray(log.q)[:-1]
+    t = np.asarray(log.t, float)
+    Ts = float(metrics["Ts"])
+    q = np.asarray(log.q, float)[:len(t)]
+    modes = list(log.mode)
+    where = f"{metrics['scenario']} scenario, {metrics['robot']}"
     files = []
+    with plt.rc_context(_STYLE):
+        fig, ax = plt.subplots(figsize=(_WIDTH, 3.2))
+        mode_bands(ax, t, modes, Ts)
+        lines = _joint_lines(ax, t, q, joint_names)
+        ax.set_xlabel("time (s)")
+        _time_axis(ax, t, Ts)
+        ax.set_title(f"Joint positions ({_title(metrics)}; {where})")
+        _outside_legend(ax, lines + mode_patches(modes))
+        files.append(_save(fig, out / "joints.png"))
 
-    fig, ax = plt.subplots(figsize=(8, 4.5))
-    mode_bands(ax, t, log.mode, Ts)
-    for i in range(q.shape[1]):
-        ax.plot(t, q[:, i], label=joint_names[i] if i < len(joint_names) else f"q{i}")
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("joint position (rad)")
-    ax.set_title(f"Joint positions, {metrics['controller']} on {metrics['scenario']} "
-                 f"({metrics['robot']})")
-    ax.legend(handles=ax.get_legend_handles_labels()[0] + _legend_patches(log.mode),
-              loc="best", fontsize=8)
-    files.append(_save(fig, out / "joints.png"))
+        fig, ax = plt.subplots(figsize=(_WIDTH, 1.9))
+        names = _mode_order(metrics, modes)
+        mode_bands(ax, t, modes, Ts)
+        if len(t):
+            level = [names.index(m) for m in modes]
+            ax.step(np.append(t, t[-1] + Ts), level + level[-1:], where="post", color="k",
+                    lw=1.0)
+        ax.set_yticks(range(len(names)), names)
+        ax.set_ylim(-0.5, len(names) - 0.5)
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("mode")
+        _time_axis(ax, t, Ts)
+        ax.set_title(f"Active mode ({metrics['controller']}; {where})")
+        files.append(_save(fig, out / "modes.png"))
 
-    fig, ax = plt.subplots(figsize=(8, 2.2))
-    names = list(dict.fromkeys(log.mode))
-    ax.step(t, [names.index(m) for m in log.mode], where="post", color="k")
-    ax.set_yticks(range(len(names)), names)
-    ax.set_xlabel("time (s)")
-    ax.set_title("Active mode")
-    files.append(_save(fig, out / "modes.png"))
+        fig, ax = plt.subplots(figsize=(_WIDTH, 2.8))
+        mode_bands(ax, t, modes, Ts)
+        handles = _distance_lines(ax, t, log)
+        ax.set_xlabel("time (s)")
+        _time_axis(ax, t, Ts)
+        ax.set_title(f"Robot-human distance ({metrics['controller']}; {where})")
+        _outside_legend(ax, handles + mode_patches(modes))
+        files.append(_save(fig, out / "distance.png"))
 
-    fig, ax = plt.subplots(figsize=(8, 3.5))
-    mode_bands(ax, t, log.mode, Ts)
-    ax.plot(t, log.distance, label="true robot-human distance", color="C0")
-    ax.plot(t, log.s_p, label="ISO/TS 15066 protective distance S_p", color="C3", ls="--")
+        fig, ax = plt.subplots(figsize=(_WIDTH, 2.4))
+        h = ax.plot(t, _positive(log.step_ms), label="whole control step", lw=0.8)
+        h += ax.plot(t, _positive(log.solve_ms), label="optimiser", lw=0.8)
+        h.append(ax.axhline(Ts * 1e3, color="C3", ls="--", lw=0.8,
+                            label=f"sample time Ts = {Ts * 1e3:.0f} ms"))
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("computation time (ms)")
+        ax.set_yscale("log")
+        _time_axis(ax, t, Ts)
+        ax.set_title(f"Computation per control step ({metrics['controller']})")
+        _outside_legend(ax, h)
+        files.append(_save(fig, out / "solve_times.png"))
+    return files
+
+
+def _positive(values) -> np.ndarray:
+    """Values with zeros (no optimiser call) as NaN, for a log axis."""
+    v = np.asarray(values, float)
+    return np.where(v > 0, v, np.nan)
+
+
+def _distance_lines(ax, t: np.ndarray, log) -> list:
+    """True distance, S_p, and the controller's distance to the swept volumes (if any)."""
+    dist = np.asarray(log.distance, float)
+    h = ax.plot(t, dist, color="C0", lw=1.2, label="true robot-human distance", zorder=3)
+    h += ax.plot(t, log.s_p, color="C3", ls="--", lw=1.0,
+                 label="ISO/TS 15066 protective distance $S_p$", zorder=2)
     sw = np.asarray(log.swept_distance, float)
     if np.isfinite(sw).any():
-        ax.plot(t, sw, label="distance to swept volumes (controller)", color="C2", lw=0.8)
-    ax.axhline(0.0, color="k", lw=0.8)
-    ax.set_xlabel("time (s)")
+        h += ax.plot(t, sw, color="C2", lw=0.8, label="distance to swept volumes", zorder=2)
+    h.append(ax.axhline(0.0, color="k", lw=0.8, label="contact (distance 0)"))
+    low = float(np.nanmin(dist)) if dist.size else 0.0
+    high = float(np.nanmax(dist)) if dist.size else 1.0
+    ax.set_ylim(bottom=min(-0.05, low - 0.02), top=max(1.0, min(2.5, high)))
     ax.set_ylabel("distance (m)")
-    ax.set_ylim(bottom=min(-0.05, float(np.nanmin(log.distance)) - 0.02),
-                top=max(1.0, min(2.5, float(np.nanmax(log.distance)))))
-    ax.legend(loc="best", fontsize=8)
-    ax.set_title("Minimum distance")
-    files.append(_save(fig, out / "distance.png"))
+    return h
 
-    fig, ax = plt.subplots(figsize=(8, 3))
-    ax.plot(t, log.step_ms, label="whole control step", lw=0.8)
-    ax.plot(t, log.solve_ms, label="optimiser", lw=0.8)
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("time (ms)")
-    ax.set_yscale("log")
-    ax.legend(loc="best", fontsize=8)
-    ax.set_title("Computation per step")
-    files.append(_save(fig, out / "solve_times.png"))
-    return files
+
+def compare_figure(path: Path, runs: Mapping[str, tuple[Mapping, object]],
+                   joint_names: Sequence[str]) -> Path:
+    """All controllers on one page, sharing the time axis.
+
+    One row per controller: its joint positions over its mode bands, titled with its task
+    time; a last row with every controller's true robot-human distance.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The PNG to write (``compare.png``).
+    runs : mapping of str to (metrics, log)
+        Per controller, its metrics and its records (as for :func:`save_figures`).
+    joint_names : sequence of str
+        Names of the actuated joints.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+    """
+    plt = _plt()
+    if not runs:
+        raise ValueError("compare_figure needs at least one run")
+    names = list(runs)
+    with plt.rc_context(_STYLE):
+        fig, axes = plt.subplots(len(names) + 1, 1, figsize=(_WIDTH, 1.5 * len(names) + 1.8),
+                                 sharex=True, squeeze=False, layout="constrained")
+        axes = axes[:, 0]
+        all_modes: list[str] = []
+        t_end = 0.0
+        lines: list = []
+        for ax, name in zip(axes, names, strict=False):
+            metrics, log = runs[name]
+            t, Ts = np.asarray(log.t, float), float(metrics["Ts"])
+            q = np.asarray(log.q, float)[:len(t)]
+            modes = list(log.mode)
+            all_modes += modes
+            mode_bands(ax, t, modes, Ts)
+            lines = _joint_lines(ax, t, q, joint_names)
+            ax.set_ylabel(f"{name}\nq (rad)")
+            ax.set_title(f"{_title(metrics)}, min distance {metrics['min_distance_m']:.3f} m, "
+                         f"{metrics['contacts']} contact steps", loc="left")
+            t_end = max(t_end, float(t[-1]) + Ts if len(t) else 0.0)
+        ax = axes[-1]
+        dist_lines: list = []
+        for i, name in enumerate(names):
+            _, log = runs[name]
+            dist_lines += ax.plot(log.t, log.distance, lw=1.0, color=f"C{i}",
+                                  label=f"distance: {name}")
+        ax.axhline(0.0, color="k", lw=0.8)
+        ax.set_ylabel("distance (m)")
+        ax.set_xlabel("time (s)")
+        ax.set_title("True robot-human distance (0: contact)", loc="left")
+        ax.set_xlim(0.0, t_end or 1.0)
+        fig.legend(handles=lines + mode_patches(all_modes) + dist_lines,
+                   loc="outside right upper", frameon=False)
+        fig.savefig(path)
+        plt.close(fig)
+        return Path(path)
 
 
 def _save(fig, path: Path) -> Path:
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path)
     import matplotlib.pyplot as plt
 
     plt.close(fig)

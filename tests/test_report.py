@@ -1,0 +1,94 @@
+"""``hmpc compare manipulator`` writes a report that links what exists, and a compare figure."""
+
+import json
+from html.parser import HTMLParser
+from pathlib import Path
+
+import matplotlib.image as mpimg
+import numpy as np
+import pytest
+
+from problems.manipulator.report import load_run, table_one, write_report
+from toolbox.errors import ModelError
+
+
+class _Links(HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.targets: list[str] = []
+
+    def handle_starttag(self, tag, attrs):
+        self.targets += [v for k, v in attrs if k in ("href", "src")]
+
+
+def _html_targets(path: Path) -> list[str]:
+    parser = _Links()
+    parser.feed(path.read_text())
+    return parser.targets
+
+
+@pytest.fixture(scope="module")
+def compared(tmp_path_factory):
+    from toolbox.extensions import dispatch
+
+    out = tmp_path_factory.mktemp("compare")
+    code = dispatch("compare", ["manipulator", "--scenario", "pass_by", "--controllers",
+                                "hybrid,baseline", "--t-max", "1.0", "--out", str(out),
+                                "--quiet"])
+    assert code == 0
+    return out
+
+
+def test_compare_writes_report_and_compare_figure(compared):
+    for name in ("report.md", "report.html", "compare.png", "comparison.md"):
+        assert (compared / name).stat().st_size > 0, name
+    md = (compared / "report.md").read_text()
+    assert "| paper: hybrid MPC | 30.5 (0.89 x [3]) | 0.315 | 0.142 | 0.542 |" in md
+    assert "ours: hybrid MPC" in md and "ours: baseline ([3])" in md
+    assert "![all controllers](compare.png)" in md
+    assert "hybrid/joints.png" in md and "baseline/distance.png" in md
+    assert "replay.html" not in md          # no run wrote one
+    for target in _html_targets(compared / "report.html"):
+        assert (compared / target).is_file(), f"report.html links {target}, which is missing"
+
+
+def test_compare_figure_has_one_row_per_controller_on_a_shared_time_axis(compared):
+    img = mpimg.imread(compared / "compare.png")
+    assert img.shape[0] > img.shape[1] * 0.6          # two rows of joints and a distance row
+    metrics, log = load_run(compared / "hybrid")
+    assert len(log.t) == metrics["steps"] and np.asarray(log.q).shape[1] == 4
+    # the mode bands are drawn: the nominal colour fills much of the page
+    nominal = np.array([0xd9, 0xea, 0xd3]) / 255
+    share = np.mean(np.all(np.abs(img[..., :3] - nominal) < 0.02, axis=-1))
+    assert share > 0.1, share
+
+
+def test_report_links_a_replay_when_the_run_wrote_one(compared, tmp_path):
+    results = {c: json.loads((compared / c / "metrics.json").read_text())
+               for c in ("hybrid", "baseline")}
+    (compared / "hybrid" / "replay.html").write_text("<html></html>")
+    try:
+        write_report(compared, results)
+        md = (compared / "report.md").read_text()
+        assert "[3D replay](hybrid/replay.html)" in md
+        assert md.count("[3D replay]") == 1     # the baseline has none
+        assert "hybrid/replay.html" in _html_targets(compared / "report.html")
+    finally:
+        (compared / "hybrid" / "replay.html").unlink()
+
+
+def test_table_one_puts_ours_beside_the_paper(compared):
+    results = {c: json.loads((compared / c / "metrics.json").read_text())
+               for c in ("hybrid", "baseline")}
+    header, rows = table_one(results)
+    assert header[:2] == ["controller", "task time (s)"]
+    assert {"nominal", "soft", "hard", "avoidance"} <= set(header)
+    assert [r[0] for r in rows] == ["paper: hybrid MPC", "paper: baseline ([3])",
+                                    "ours: hybrid MPC", "ours: baseline ([3])"]
+    assert rows[2][1].startswith("not completed in 1.0 s")
+
+
+def test_missing_run_files_are_a_clear_error(tmp_path):
+    (tmp_path / "hybrid").mkdir()
+    with pytest.raises(ModelError, match="metrics.json is missing"):
+        load_run(tmp_path / "hybrid")
