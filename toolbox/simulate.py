@@ -27,9 +27,22 @@ class SimulationLog:
 
     Attributes
     ----------
-    x : (steps + 1, nx) states; u : (steps, nu) applied inputs; modes : (steps, nb) binaries
-    applied at stage 0; cost : (steps,) optimal MPC costs; solve_time_s : (steps,) backend
-    time, s; status : list of status names; nodes : (steps,) nodes or QPs explored.
+    x : numpy.ndarray
+        States, (steps + 1, nx).
+    u : numpy.ndarray
+        Applied inputs (continuous inputs, then binary inputs), (steps, nu).
+    modes : numpy.ndarray
+        Every binary at stage 0 (in the order of ``mpc.qp.binary_names``), (steps, nb).
+    cost : numpy.ndarray
+        Optimal MPC cost of each step, (steps,).
+    solve_time_s : numpy.ndarray
+        Backend time of each step, s, (steps,).
+    status : list of str
+        Status name of each step (``"optimal"``, ...).
+    nodes : numpy.ndarray
+        Branch-and-bound nodes or QPs explored at each step, (steps,).
+    state_names, input_names : list of str
+        Labels of the columns of ``x`` and ``u``.
     """
 
     x: np.ndarray
