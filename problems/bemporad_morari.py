@@ -5,6 +5,13 @@
 with |u| <= 1, x in [-10, 10]^2 and J = sum_{k=0}^{N-1} (x_k' Q x_k + u_k' R u_k) + x_N' P x_N,
 Q = R = P = I.  Known optima from x0 = [1, 0]: N = 3 gives J = 1.50111586 and
 u0 = -0.40532483; N = 5 gives J = 1.50477305.
+
+The two regions are closed and share the boundary x1 = 0 (``eps = 0``): there the MPC may
+use either map, and the exact plant step uses the first (x1 >= 0), as in the definition.
+A margin ``eps > 0`` (x1 <= -eps for the second region) leaves the gap -eps < x1 < 0 in
+no region, and a closed loop converging to the origin falls into it: with eps = 1e-6,
+``hmpc simulate bemporad_morari --steps 20`` got there at step 14, where the MPC has no
+feasible point and the plant no map.
 """
 
 from __future__ import annotations
@@ -18,7 +25,8 @@ OPTIONS = {
     "horizon": Option(3, int, "prediction horizon N"),
     "x0": Option("1,0", floats, "initial state x1,x2"),
     "steps": Option(20, int, "closed-loop steps for simulate"),
-    "eps": Option(1e-6, float, "margin of the strict region x1 < 0 (x1 <= -eps)"),
+    "eps": Option(0.0, float, "margin of the strict region x1 < 0 (x1 <= -eps); with eps > 0 "
+                              "a closed loop that reaches -eps < x1 < 0 has no region"),
 }
 
 
@@ -27,7 +35,7 @@ def rotation(a: float) -> np.ndarray:
     return 0.8 * np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
 
 
-def system(eps: float = 1e-6) -> HybridSystem:
+def system(eps: float = 0.0) -> HybridSystem:
     """The PWA system as a hybrid declaration (two regions, one binary each)."""
     sys = HybridSystem("bemporad_morari")
     x = sys.state("x", 2, lb=-10, ub=10)
@@ -47,7 +55,7 @@ def cost(sys: HybridSystem) -> Cost:
     return Cost().track(x, np.eye(2), terminal_weight=np.eye(2)).track(u, np.eye(1))
 
 
-def build(horizon: int = 3, x0="1,0", steps: int = 20, eps: float = 1e-6) -> Problem:
+def build(horizon: int = 3, x0="1,0", steps: int = 20, eps: float = 0.0) -> Problem:
     """The problem with its options."""
     sys = system(eps)
     return Problem(sys, cost(sys), int(horizon), floats(x0), {}, int(steps),
