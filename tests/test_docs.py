@@ -38,12 +38,12 @@ NOT_RUN = {
     "python benchmarks/manipulator_step.py": "a benchmark over whole runs (minutes); "
                                              "benchmarks never run in the tests",
     "hmpc compare manipulator --scenario paper --out results/paper":
-        "the whole paper scenario, four controllers to completion (minutes); "
+        "the whole paper scenario, four controllers to completion (about a minute); "
         "docs/quickstart.md runs the same command with --t-max 1",
     "hmpc compare manipulator --scenario repeated_reach --out results/rr":
-        "four controllers to completion on a 40 s task (minutes)",
+        "four controllers to completion on a 40 s task (more than a minute)",
     "hmpc compare manipulator --robot panda --scenario paper --out results/panda":
-        "four controllers to completion with Panda (minutes)",
+        "four controllers to completion with Panda (more than a minute)",
     "hmpc run manipulator --scenario repeated_reach --controller hybrid --out results/rr":
         "a whole 40 s task; docs/manipulator.md runs hmpc run with --t-max",
     "hmpc run manipulator --robot panda --scenario path/to/my_scenario.json":

@@ -22,6 +22,8 @@ _STYLE = {"font.size": 9, "axes.titlesize": 9, "axes.labelsize": 9, "legend.font
           "xtick.labelsize": 8, "ytick.labelsize": 8, "axes.grid": True, "grid.alpha": 0.3,
           "grid.linewidth": 0.5, "savefig.dpi": 200}
 _WIDTH = 7.0  # in
+#: line colours of the controllers in the compare figure, apart from the joints' C0..C3
+_CONTROLLER_COLORS = ("#000000", "#9467bd", "#8c564b", "#7f7f7f", "#e377c2", "#17becf")
 
 
 def _plt():
@@ -236,14 +238,17 @@ def compare_figure(path: Path, runs: Mapping[str, tuple[Mapping, object]],
             mode_bands(ax, t, modes, Ts)
             lines = _joint_lines(ax, t, q, joint_names)
             ax.set_ylabel(f"{name}\nq (rad)")
-            ax.set_title(f"{_title(metrics)}, min distance {metrics['min_distance_m']:.3f} m, "
+            md = metrics.get("min_distance_m")
+            ax.set_title(f"{_title(metrics)}, min distance "
+                         f"{'-' if md is None else f'{md:.3f}'} m, "
                          f"{metrics['contacts']} contact steps", loc="left")
             t_end = max(t_end, float(t[-1]) + Ts if len(t) else 0.0)
         ax = axes[-1]
         dist_lines: list = []
         for i, name in enumerate(names):
             _, log = runs[name]
-            dist_lines += ax.plot(log.t, log.distance, lw=1.0, color=f"C{i}",
+            dist_lines += ax.plot(log.t, log.distance, lw=1.0,
+                                  color=_CONTROLLER_COLORS[i % len(_CONTROLLER_COLORS)],
                                   label=f"distance: {name}")
         ax.axhline(0.0, color="k", lw=0.8)
         ax.set_ylabel("distance (m)")
