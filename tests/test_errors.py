@@ -34,6 +34,18 @@ def test_unbounded_product_names_the_variable():
         HybridMPC(s, cost, 3)
 
 
+def test_unbounded_factor_that_lives_only_in_its_product_names_the_variable():
+    """The product-factor elimination must not take an unbounded factor: d = 0 would no
+    longer force z = 0 (it once returned 'optimal' with z != 0 while d = 0)."""
+    s = HybridSystem("s")
+    x = s.state("x", 1, lb=-10, ub=10)
+    u = s.input("u", 1)                       # no bounds, enters only through z
+    d = s.binary("d")
+    s.set_dynamics(x, x + s.product(d, u, name="z"))
+    with pytest.raises(BigMError, match=r"'u'.*no finite lower bound"):
+        HybridMPC(s, Cost().track(x, 1.0).linear(d, 100.0), 3)
+
+
 def test_wrong_dimensions():
     s = HybridSystem("s")
     x = s.state("x", 2, lb=-1, ub=1)

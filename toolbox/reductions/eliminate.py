@@ -83,6 +83,10 @@ class ProductFactorElimination(Reduction):
         coef = tuple(float(J[i, col[i]]) for i in range(f.size))
         if not np.all((f.lb <= 0) & (f.ub >= 0)):
             return None
+        # z inherits f's box as m d <= z <= M d: with an infinite bound, d = 0 would no
+        # longer force z = 0; leave the product to BigM, which names the missing bound
+        if not np.all(np.isfinite(f.lb) & np.isfinite(f.ub)):
+            return None
         if not self._only_in_product(ocp, k, f, fs):
             return None
         # f_j = z_i / c_i ; bounds of z from those of c_i f_j
