@@ -128,7 +128,8 @@ def test_applied_input_is_the_first_stage_decision():
     from toolbox.export.describe import _applied_input_index
 
     mpc = _mpc()
-    assert _applied_input_index(mpc).tolist() == [0]
+    idx, scale = _applied_input_index(mpc)
+    assert idx.tolist() == [0] and scale.tolist() == [1.0]
 
 
 def test_missing_compiler_names_the_fix(tmp_path, monkeypatch):

@@ -145,7 +145,7 @@ class HybridController(Controller):
         c, robot = self.cfg, self.robot
         swept, too_fast = swept_volumes(human, c.horizon_s, allow_shift=not c.stagewise_swept)
         geo = robot_geometry(robot, q)
-        rows = safety_rows(geo, swept.p0, swept.p1, swept.radius, c)
+        rows = self.safety_rows(q, geo, swept)
         H = rows.H
         if c.stagewise_swept:
             v_max, _ = human_bounds(human)
@@ -162,6 +162,11 @@ class HybridController(Controller):
         info = {"swept_distance": rows.min_distance, "pairs": int(len(rows.pairs)),
                 "q_ev": q_ev, "human_too_fast": too_fast}
         return params, info, rows
+
+    def safety_rows(self, q, geo, swept):
+        """The safety rows at ``q`` against the swept capsules (a hook: the exported
+        controller computes them in C, problems.manipulator.exported)."""
+        return safety_rows(geo, swept.p0, swept.p1, swept.radius, self.cfg)
 
     def command(self, t, q, qd, target, human) -> Command:
         c = self.cfg

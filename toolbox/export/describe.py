@@ -19,11 +19,12 @@ import numpy as np
 
 from ..backends._convexify import BINARY_EPS, CONTINUOUS_EPS, convexify
 from ..backends._qp import binary_bounds
+from ..reductions.eliminate import Elimination
 from ..reductions.unroll import n_previous
 from .errors import ExportError
 
 #: Bumped when the generated code changes (part of the regeneration hash).
-GENERATOR_VERSION = "1"
+GENERATOR_VERSION = "2"
 
 
 @dataclass
@@ -41,6 +42,7 @@ class Description:
     binary: np.ndarray
     continuous: np.ndarray
     u_index: np.ndarray           # positions in w of the applied inputs at stage 0
+    u_scale: np.ndarray           # u0 = w[u_index] * u_scale (1 / c for f = z / c)
     lbx0: np.ndarray
     ubx0: np.ndarray
     bias_zero: bool               # only binaries regularised: the leaf is exact
@@ -59,7 +61,8 @@ class Description:
         h = hashlib.sha256()
         h.update(GENERATOR_VERSION.encode())
         h.update(self.function.serialize().encode())
-        for a in (self.lbw, self.ubw, self.sense, self.binary, self.u_index, self.lbx0,
+        for a in (self.lbw, self.ubw, self.sense, self.binary, self.u_index, self.u_scale,
+                  self.lbx0,
                   self.ubx0):
             h.update(np.ascontiguousarray(a).tobytes())
         h.update(json.dumps(self.options, sort_keys=True, default=str).encode())
@@ -67,23 +70,46 @@ class Description:
         return h.hexdigest()
 
 
-def _applied_input_index(mpc) -> np.ndarray:
-    """Positions in w of the applied inputs (continuous, then binary) at stage 0."""
+def _eliminations(mpc) -> dict:
+    """Records of the product-factor elimination, by eliminated factor name."""
+    out = {}
+    for data in mpc.chain.inverse:
+        for rec in data or []:
+            if isinstance(rec, Elimination):
+                out[rec.factor] = rec
+    return out
+
+
+def _applied_input_index(mpc) -> tuple[np.ndarray, np.ndarray]:
+    """Positions in w of the applied inputs (continuous, then binary) at stage 0, and the
+    factor each is multiplied by: 1, or ``1 / c`` for a factor ``f`` that the
+    product-factor elimination replaced by ``z = c f`` (``f = z / c``, the reduction's
+    own inverse; ``z = 0`` gives ``f = 0`` when the binary is off)."""
     slices = mpc.stage.v_slices()
     v0 = np.asarray(mpc.qp.v_index[0])
-    idx = []
+    eliminated = _eliminations(mpc)
+    idx: list[int] = []
+    scale: list[float] = []
     for v in mpc.system.applied_inputs:
-        if v.name not in slices:
+        if v.name in slices:
+            sl = slices[v.name]
+            if sl.stop - sl.start != v.size:
+                raise ExportError(f"the applied input '{v.name}' changed size in the "
+                                  "reduction; export with HybridMPC(..., eliminate=False)")
+            idx.extend(v0[sl].tolist())
+            scale.extend([1.0] * v.size)
+            continue
+        rec = eliminated.get(v.name)
+        if rec is None or rec.z not in slices:
             raise ExportError(f"the applied input '{v.name}' is not a decision of the "
-                              "reduced problem (the product-factor elimination replaced "
-                              "it); export an mpc built with HybridMPC(..., "
-                              "eliminate=False)")
-        sl = slices[v.name]
-        if sl.stop - sl.start != v.size:
-            raise ExportError(f"the applied input '{v.name}' changed size in the "
-                              "reduction; export with eliminate=False")
-        idx.extend(v0[sl].tolist())
-    return np.asarray(idx, dtype=int)
+                              "reduced problem and no elimination record maps it back; "
+                              "export an mpc built with HybridMPC(..., eliminate=False)")
+        zpos = v0[slices[rec.z]]
+        for j in range(v.size):
+            i = rec.col.index(j)
+            idx.append(int(zpos[i]))
+            scale.append(1.0 / rec.coef[i])
+    return np.asarray(idx, dtype=int), np.asarray(scale, dtype=float)
 
 
 def describe(mpc, params: Mapping | None = None) -> Description:
@@ -132,11 +158,12 @@ def describe(mpc, params: Mapping | None = None) -> Description:
     sense[free] = 16
     continuous = np.setdiff1d(np.arange(data.n), binary)
     v0 = np.asarray(qp.v_index[0])
+    u_index, u_scale = _applied_input_index(mpc)
     layout = [list(row) for row in mpc._layout()]
     return Description(
         function=fun, nx=mpc.stage.nx, n_params=data.n_p - mpc.stage.nx, n=data.n,
         m=data.m, lbw=lbw, ubw=ubw, sense=sense, binary=binary, continuous=continuous,
-        u_index=_applied_input_index(mpc), lbx0=lbx0, ubx0=ubx0, bias_zero=bias == 0.0,
+        u_index=u_index, u_scale=u_scale, lbx0=lbx0, ubx0=ubx0, bias_zero=bias == 0.0,
         horizon=mpc.horizon, n_modes_per_stage=binary.size // mpc.horizon,
         input_names=mpc.input_names, state_names=mpc.state_names,
         mode_names=list(qp.binary_names), layout=layout, n_stage_params=mpc.stage.np_,

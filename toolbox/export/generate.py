@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import shutil
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -49,16 +50,17 @@ def _fill(text: str, values: Mapping[str, object]) -> str:
     return text
 
 
-def _test_vectors(mpc, d: Description, states: np.ndarray, params: Mapping | None) -> str:
+def _test_vectors(mpc, d: Description, cases) -> str:
     """Test vectors: x0, params (after x0), status, u0, modes, cost of the Python
-    controller (a fresh solve per state, no previous step)."""
-    lines = [str(len(states))]
-    for x0 in states:
-        pvec = mpc.parameter_vector(x0, params)
-        sol = mpc.solve(x0, params)
+    controller, one line per case ``(x0, params, previous)``."""
+    lines = [str(len(cases))]
+    for x0, params, previous in cases:
+        pvec = mpc.parameter_vector(x0, params, previous)
+        sol = mpc.solve(x0, params, previous=previous)
         if sol.ok:
             w = np.asarray(sol.x, float)
-            u, modes, cost, st = w[d.u_index], np.rint(w[d.binary]).astype(int), sol.cost, 0
+            u, modes, cost, st = mpc.first_input(sol), np.rint(w[d.binary]).astype(int), \
+                sol.cost, 0
         else:
             u, modes = np.full(d.u_index.size, np.nan), np.full(d.binary.size, -1)
             cost, st = np.nan, 1 if sol.status.value == "infeasible" else -1
@@ -77,7 +79,8 @@ def default_test_states(mpc, count: int = 20, seed: int = 0) -> np.ndarray:
 
 def generate(mpc, out_dir: str | Path, name: str = "hmpc", *,
              daqp_source_path: str | Path | None = None, params: Mapping | None = None,
-             test_states: np.ndarray | None = None, force: bool = False) -> Generated:
+             test_states: np.ndarray | None = None, test_cases: Sequence | None = None,
+             force: bool = False) -> Generated:
     """Write the C sources, header, Makefile and test vectors of one step of ``mpc``.
 
     Parameters
@@ -95,7 +98,12 @@ def generate(mpc, out_dir: str | Path, name: str = "hmpc", *,
     params : mapping, optional
         Parameter values for the test vectors and the nominal point.
     test_states : array (K, nx), optional
-        Initial states of the test vectors (default: 20 seeded random states in the box).
+        Initial states of the test vectors (default: 20 seeded random states in the box),
+        each with ``params`` and no previous step.
+    test_cases : sequence of (x0, params, previous), optional
+        Test vectors given in full instead (e.g. recorded from a closed loop): the
+        arguments of ``mpc.solve(x0, params, previous=previous)``; replaces
+        ``test_states``.
     force : bool
         Regenerate even when the folder holds the same controller.
 
@@ -109,10 +117,15 @@ def generate(mpc, out_dir: str | Path, name: str = "hmpc", *,
         raise ExportError(f"name must be a C identifier, got {name!r}")
     out = Path(out_dir)
     d = describe(mpc, params)
-    states = default_test_states(mpc) if test_states is None else np.atleast_2d(
-        np.asarray(test_states, float))
+    if test_cases is None:
+        states = default_test_states(mpc) if test_states is None else np.atleast_2d(
+            np.asarray(test_states, float))
+        test_cases = [(x0, params, None) for x0 in states]
+    test_cases = list(test_cases)
     extra = json.dumps({"name": name, "params": params or {}}, sort_keys=True,
-                       default=lambda a: np.asarray(a).tolist()).encode() + states.tobytes()
+                       default=lambda a: np.asarray(a).tolist()).encode()
+    for x0, prm, prev in test_cases:
+        extra += mpc.parameter_vector(x0, prm, prev).tobytes()
     extra += "".join((templates.HEADER, templates.STEP, templates.CHECK,
                       templates.MAKEFILE)).encode()
     digest = d.digest(extra)
@@ -138,11 +151,13 @@ def generate(mpc, out_dir: str | Path, name: str = "hmpc", *,
     (out / f"{name}.c").write_text(_fill(templates.STEP, values))
     (out / f"{name}_check.c").write_text(_fill(templates.CHECK, values))
     (out / "Makefile").write_text(_fill(templates.MAKEFILE, values))
-    (out / "testvectors.txt").write_text(_test_vectors(mpc, d, states, params))
+    (out / "testvectors.txt").write_text(_test_vectors(mpc, d, test_cases))
     files = [f"{name}.h", f"{name}.c", f"{name}_data.c", f"{name}_data.h",
              f"{name}_check.c", "Makefile", "testvectors.txt", "FILES.txt", META, *daqp_files]
     (out / "FILES.txt").write_text("\n".join(files) + "\n")
-    meta = {"hash": digest, "name": name, "generator": GENERATOR_VERSION,
+    data_hash = hashlib.sha256(d.function.serialize().encode()).hexdigest()
+    meta = {"hash": digest, "data_hash": data_hash, "name": name,
+            "generator": GENERATOR_VERSION,
             "daqp_version": daqp_version(src), "nx": d.nx, "n_params": d.n_params,
             "nu": int(d.u_index.size), "nb": int(d.binary.size), "n": d.n, "m": d.m,
             "horizon": d.horizon, "modes_per_stage": d.n_modes_per_stage,
@@ -164,13 +179,27 @@ def _write_data(d: Description, out: Path, name: str) -> None:
     cg.generate(str(out) + "/")
 
 
+def _c_name(text: str) -> str:
+    """``text`` with every character that is not valid in a C identifier as ``_``."""
+    return "".join(ch if ch.isalnum() or ch == "_" else "_" for ch in text)
+
+
 def _values(d: Description, name: str, version: str) -> dict[str, object]:
     """The template placeholders."""
     consts = "\n".join([
         _c_array("double", "LBW", d.lbw), _c_array("double", "UBW", d.ubw),
         _c_array("int", "BIN", d.binary),
         _c_array("int", "CONT", d.continuous), _c_array("int", "U_IDX", d.u_index),
-        _c_array("double", "LBX0", d.lbx0), _c_array("double", "UBX0", d.ubx0)])
+        _c_array("double", "U_SCALE", d.u_scale),
+        _c_array("double", "LBX0", d.lbx0), _c_array("double", "UBX0", d.ubx0),
+        _c_array("int", "PAR_START", [row[3] for row in d.layout]),
+        _c_array("int", "PAR_SIZE", [row[2] for row in d.layout]),
+        _c_array("int", "PREV_IDX", d.previous_index),
+        f"#define N_PARDEF {len(d.layout)}"])
+    macros = "\n".join(
+        f"#define {name.upper()}_PARAM_{_c_name(pname).upper()} {k}  "
+        f"/* {pname}: {shape[0]} x {shape[1]} per stage */"
+        for k, (pname, shape, _size, _start) in enumerate(d.layout))
     prev = len(d.previous_index)
     is_bin = np.zeros(d.n, dtype=int)
     is_bin[d.binary] = 1
@@ -182,4 +211,4 @@ def _values(d: Description, name: str, version: str) -> dict[str, object]:
             "SZ_W": d.function.sz_w(), "SZ_IW": d.function.sz_iw(),
             "STATES": ", ".join(d.state_names), "INPUTS": ", ".join(d.input_names),
             "NSTAGE": d.n_stage_params, "NPREV": prev, "NBS": d.n_modes_per_stage,
-            "DAQP_VERSION": version}
+            "DAQP_VERSION": version, "PARAM_MACROS": macros}

@@ -42,6 +42,8 @@ class ExportedController:
         self._step.restype = ctypes.c_int
         self._solution = getattr(self._lib, f"{self.name}_solution")
         self._solution.argtypes = [_D]
+        self._nodes = getattr(self._lib, f"{self.name}_nodes")
+        self._nodes.restype = ctypes.c_int
         self.nx, self.n_params = meta["nx"], meta["n_params"]
         self.nu, self.nb, self.horizon = meta["nu"], meta["nb"], meta["horizon"]
         self._x0 = np.zeros(self.nx)
@@ -64,6 +66,10 @@ class ExportedController:
                                  self._cost.ctypes.data_as(_D))
         modes = self._modes[:self.nb].reshape(self.horizon, -1).copy()
         return self._u[:self.nu].copy(), modes, float(self._cost[0])
+
+    def nodes(self) -> int:
+        """Branch-and-bound nodes of the last step."""
+        return int(self._nodes())
 
     def params_vector(self, params: Mapping | None = None) -> np.ndarray:
         """The parameter vector after x0 (stage parameters, previous binaries, flag)."""
@@ -95,3 +101,83 @@ class ExportedController:
 def load(out_dir: str | Path) -> ExportedController:
     """The built controller in ``out_dir`` (see :class:`ExportedController`)."""
     return ExportedController(out_dir)
+
+
+class ExportedMPC:
+    """A :class:`~toolbox.mpc.HybridMPC` whose MIQP is solved by its built C export.
+
+    The same ``step(x0, params) -> (u0, Solution)``, ``memory`` and ``reset`` as the
+    Python controller, so code written against ``HybridMPC.step`` (a receding-horizon
+    controller with its fallbacks) runs on the C library unchanged.  The parameter
+    vector is assembled by the Python ``mpc`` (``parameter_vector``) and the named
+    trajectories of the returned :class:`~toolbox.solution.Solution` are computed from
+    the C solution vector by ``mpc.trajectories``; the solve is the C step alone.
+    ``solve_time_s`` is the wall time of the C call (ctypes included).  Time limits
+    and warm starts are accepted and ignored (the C step has neither).
+
+    Raises
+    ------
+    ExportError
+        When the export in ``out_dir`` was not generated from this controller's problem
+        (its data function hash differs).
+    """
+
+    def __init__(self, mpc, out_dir: str | Path) -> None:
+        from .describe import describe
+
+        self.mpc = mpc
+        self.lib = ExportedController(out_dir)
+        want = describe(mpc).function.serialize()
+        if self.lib.meta.get("data_hash") not in (None, _sha(want)):
+            raise ExportError(f"{out_dir} holds the export of another controller; "
+                              "regenerate it from this one (toolbox.export.generate)")
+        self._prev: np.ndarray | None = None
+        self._warm = None
+
+    def step(self, x0, params: Mapping | None = None, **_ignored):
+        """One step on the C library: ``(u0, Solution)`` (u0 NaN without a solution)."""
+        import time
+
+        from ..solution import Solution, Status
+
+        pvec = self.mpc.parameter_vector(x0, params, self._prev)
+        nx = self.lib.nx
+        t0 = time.perf_counter()
+        u, modes, cost = self.lib.raw_step(pvec[:nx], pvec[nx:])
+        dt = time.perf_counter() - t0
+        st = self.lib.status
+        if st != 0:
+            status = Status.INFEASIBLE if st == 1 else Status.SOLVER_ERROR
+            return np.full(u.size, np.nan), Solution(
+                status, solve_time_s=dt, backend="c-export",
+                message=f"C step returned {st}")
+        w = np.zeros(self.lib.meta["n"])
+        self.lib._solution(w.ctypes.data_as(_D))
+        sol = Solution(Status.OPTIMAL, cost=cost, x=w, modes=modes,
+                       variables=self.mpc.trajectories(w, pvec), solve_time_s=dt,
+                       nodes=self.lib.nodes(),
+                       backend="c-export")
+        self._prev = w[self.lib.meta["previous_index"]].copy()
+        return u, sol
+
+    @property
+    def memory(self):
+        """``(previous binaries, warm start)`` as :attr:`HybridMPC.memory`."""
+        return self._prev, self._warm
+
+    @memory.setter
+    def memory(self, value) -> None:
+        self._prev, self._warm = value
+
+    def reset(self) -> None:
+        """Forget the previous step."""
+        self._prev, self._warm = None, None
+
+    def __getattr__(self, name):
+        return getattr(self.mpc, name)
+
+
+def _sha(text: str) -> str:
+    import hashlib
+
+    return hashlib.sha256(text.encode()).hexdigest()

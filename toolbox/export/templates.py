@@ -18,7 +18,9 @@ HEADER = r"""/* @NAME@: one step of an exported hybrid MPC (toolbox.export, gene
  *                            switching binaries (@NPREV@), then 1.0 if a previous
  *                            step exists (0.0 on the first step).
  * u0      [@NAME_U@_NU]      applied inputs at stage 0, continuous then binary
- *                            (@INPUTS@); NaN when no solution.
+ *                            (@INPUTS@); an input that the product-factor
+ *                            elimination replaced by z = c f is returned as z / c
+ *                            (0 when its binary is off); NaN when no solution.
  * modes   [@NAME_U@_NB]      binaries of stages 0..N-1 (stage-major, @NBS@ per stage),
  *                            -1 when no solution.
  * cost    [1]                optimal cost of the MIQP (NaN when no solution).
@@ -49,6 +51,23 @@ int @NAME@_step(const double *x0, const double *params, double *u0, int *modes,
 void @NAME@_solution(double *w);
 /* Branch-and-bound nodes of the last step. */
 int @NAME@_nodes(void);
+
+/* Filling params: parameter k (the @NAME_U@_PARAM_* indices below) at stage
+ * 0..@NAME_U@_HORIZON, its entries column-major (a matrix parameter M[r + rows * c]).
+ * HybridMPC repeats the value of stage N-1 at the terminal stage N for a per-stage
+ * sequence of N values, and uses one value at every stage for a constant one.
+ * Returns 0, or -1 for a bad k or stage. */
+int @NAME@_set_parameter(double *params, int k, int stage, const double *value);
+/* The previous step's switching binaries ([@NAME_U@_NPREV], e.g. from
+ * @NAME@_previous), or NULL on the first step (sets the flag entry too). */
+void @NAME@_set_previous(double *params, const double *previous);
+/* The switching binaries of the last successful step, to pass on with
+ * @NAME@_set_previous at the next step ([@NAME_U@_NPREV]). */
+void @NAME@_previous(double *previous);
+
+#define @NAME_U@_NPREV @NPREV@
+#define @NAME_U@_NSTAGE_PARAMS @NSTAGE@
+@PARAM_MACROS@
 
 #ifdef __cplusplus
 }
@@ -296,13 +315,32 @@ int @NAME@_step(const double *x0, const double *params, double *u0, int *modes,
         }
         *cost = J;
     }
-    for (i = 0; i < NU; i++) u0[i] = x_[U_IDX[i]];
+    for (i = 0; i < NU; i++) u0[i] = x_[U_IDX[i]] * U_SCALE[i];
     for (i = 0; i < NB; i++) modes[i] = (int)x_[BIN[i]];
     memcpy(xlast, x_, NW * sizeof(double));
     return @NAME_U@_OPTIMAL;
 }
 
 void @NAME@_solution(double *w) { memcpy(w, xlast, NW * sizeof(double)); }
+
+int @NAME@_set_parameter(double *params, int k, int stage, const double *value) {
+    if (k < 0 || k >= N_PARDEF || stage < 0 || stage > @HORIZON@) return -1;
+    memcpy(params + (size_t)stage * @NSTAGE@ + PAR_START[k], value,
+           PAR_SIZE[k] * sizeof(double));
+    return 0;
+}
+
+void @NAME@_set_previous(double *params, const double *previous) {
+    double *at = params + (size_t)(@HORIZON@ + 1) * @NSTAGE@;
+    int i;
+    for (i = 0; i < @NPREV@; i++) at[i] = previous ? previous[i] : 0.0;
+    at[@NPREV@] = previous ? 1.0 : 0.0;
+}
+
+void @NAME@_previous(double *previous) {
+    int i;
+    for (i = 0; i < @NPREV@; i++) previous[i] = xlast[PREV_IDX[i]];
+}
 
 int @NAME@_nodes(void) { return nodes_; }
 """

@@ -76,10 +76,8 @@ class PairwiseCapsuleDistance:
             a0, a1 = A[:3, i], A[3:, i]
             for j in range(self.nb):
                 b0, b1 = B[:3, j], B[3:, j]
-                s, t = _segment_pair(a0, a1, b0, b1)
-                pa, pb = a0 + s * (a1 - a0), b0 + t * (b1 - b0)
-                n = _normal(pa, pb, a0, a1, b0, b1)
-                outs.append(ca.vertcat(ca.norm_2(pb - pa), s, t, n))
+                dist, s, t, n = segment_distance_sx(a0, a1, b0, b1)
+                outs.append(ca.vertcat(dist, s, t, n))
         fun = ca.Function("pairwise_capsule_distance", [A, B], [ca.horzcat(*outs)])
         self._fun = fun
         self._A = np.zeros(6 * self.na)
@@ -105,6 +103,18 @@ class PairwiseCapsuleDistance:
         p_b = axis_b - RB[None, :, None] * normal
         return CapsuleDistance(distance, p_a, p_b, normal.copy(), axis_a, axis_b, s.copy(),
                                t.copy())
+
+
+def segment_distance_sx(a0, a1, b0, b1):
+    """SX closest points of two axis segments: ``(axis distance, s, t, unit normal)``.
+
+    The expressions of :class:`PairwiseCapsuleDistance` for one pair (3-vectors in, m);
+    the capsule distance is the axis distance minus both radii.  Code generation of
+    these expressions gives the same numbers as the Python hot path.
+    """
+    s, t = _segment_pair(a0, a1, b0, b1)
+    pa, pb = a0 + s * (a1 - a0), b0 + t * (b1 - b0)
+    return ca.norm_2(pb - pa), s, t, _normal(pa, pb, a0, a1, b0, b1)
 
 
 _CACHE: dict[tuple[int, int], PairwiseCapsuleDistance] = {}
