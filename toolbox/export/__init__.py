@@ -5,7 +5,10 @@ build -> load).
   DAQP 0.11's branch and bound (its C sources copied from the PyPI sdist), a Makefile,
   a check program and test vectors from the Python controller;
 * :func:`build` runs ``make`` with the system gcc (static and shared library, check);
-* :func:`load` wraps the shared library with the controller's call.
+* :func:`load` wraps the shared library with the controller's call, and
+  :class:`ExportedMPC` gives it the interface of ``HybridMPC.step`` for closed loops;
+* :func:`generate_clearance` exports clearance rows (capsules on a kinematic chain
+  against obstacle capsules: distances, normals, point Jacobians) as C.
 
 See docs/export.md.
 """
@@ -13,11 +16,14 @@ See docs/export.md.
 from __future__ import annotations
 
 from .build import build
+from .clearance import ClearanceRowsLibrary, ClearanceSpec, generate_clearance, load_clearance
 from .daqp_source import daqp_source
 from .describe import Description, describe
 from .errors import ExportError
 from .generate import Generated, default_test_states, generate
-from .loader import ExportedController, load
+from .loader import ExportedController, ExportedMPC, load
 
-__all__ = ["Description", "ExportError", "ExportedController", "Generated", "build",
-           "daqp_source", "default_test_states", "describe", "generate", "load"]
+__all__ = ["ClearanceRowsLibrary", "ClearanceSpec", "Description", "ExportError",
+           "ExportedController", "ExportedMPC", "Generated", "build", "daqp_source",
+           "default_test_states", "describe", "generate", "generate_clearance", "load",
+           "load_clearance"]

@@ -24,7 +24,7 @@ from ..reductions.unroll import n_previous
 from .errors import ExportError
 
 #: Bumped when the generated code changes (part of the regeneration hash).
-GENERATOR_VERSION = "2"
+GENERATOR_VERSION = "3"
 
 
 @dataclass

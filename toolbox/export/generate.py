@@ -155,7 +155,7 @@ def generate(mpc, out_dir: str | Path, name: str = "hmpc", *,
     files = [f"{name}.h", f"{name}.c", f"{name}_data.c", f"{name}_data.h",
              f"{name}_check.c", "Makefile", "testvectors.txt", "FILES.txt", META, *daqp_files]
     (out / "FILES.txt").write_text("\n".join(files) + "\n")
-    data_hash = hashlib.sha256(d.function.serialize().encode()).hexdigest()
+    data_hash = problem_hash(mpc)
     meta = {"hash": digest, "data_hash": data_hash, "name": name,
             "generator": GENERATOR_VERSION,
             "daqp_version": daqp_version(src), "nx": d.nx, "n_params": d.n_params,
@@ -177,6 +177,12 @@ def _write_data(d: Description, out: Path, name: str) -> None:
     cg = ca.CodeGenerator(f"{name}_data.c", {"with_header": True})
     cg.add(fun)
     cg.generate(str(out) + "/")
+
+
+def problem_hash(mpc) -> str:
+    """SHA-256 of the controller's parametric MIQP data function (``meta.json``'s
+    ``data_hash``: which problem an export belongs to)."""
+    return hashlib.sha256(mpc.data.function.serialize().encode()).hexdigest()
 
 
 def _c_name(text: str) -> str:

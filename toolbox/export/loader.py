@@ -123,12 +123,11 @@ class ExportedMPC:
     """
 
     def __init__(self, mpc, out_dir: str | Path) -> None:
-        from .describe import describe
+        from .generate import problem_hash
 
         self.mpc = mpc
         self.lib = ExportedController(out_dir)
-        want = describe(mpc).function.serialize()
-        if self.lib.meta.get("data_hash") not in (None, _sha(want)):
+        if self.lib.meta.get("data_hash") != problem_hash(mpc):
             raise ExportError(f"{out_dir} holds the export of another controller; "
                               "regenerate it from this one (toolbox.export.generate)")
         self._prev: np.ndarray | None = None
@@ -176,8 +175,3 @@ class ExportedMPC:
     def __getattr__(self, name):
         return getattr(self.mpc, name)
 
-
-def _sha(text: str) -> str:
-    import hashlib
-
-    return hashlib.sha256(text.encode()).hexdigest()

@@ -1,0 +1,285 @@
+"""The manipulator's hybrid controller exported as C, and the controller that runs on it.
+
+:func:`export_manipulator` writes one folder with three exports, each with its own
+Makefile, libraries, check program and test vectors recorded from a closed loop:
+
+* ``miqp/``: the MIQP step (``manipulator_step``), the controller's problem exactly
+  (product-factor elimination on: the hard acceleration f comes back as z / (Ts));
+* ``recovery/``: the recovery MIQP with slacked safety rows (``manipulator_recovery_step``),
+  solved when the hard rows admit no solution;
+* ``rows/``: the safety rows E, H (``manipulator_rows``) from the joint positions and
+  the human's swept capsules, generated from the CasADi kinematics and capsule distances;
+
+and a top-level Makefile (``make``, ``make check`` in all three).  The C side then has
+everything of a control step except the trajectory generator (Ruckig: the nominal and
+dodge acceleration sequences), the dodge configuration q_ev and the sensing (human
+capsules, swept volumes).  :class:`CHybridController` is the hybrid controller with the
+MIQP steps and the safety rows swapped for the loaded C libraries; its Ruckig sequences,
+q_ev and fallback chain are the Python ones.  See docs/export.md.
+
+    python -m problems.manipulator.exported --out DIR [--t-max 90]
+
+exports (if needed) and runs the paper scenario with the Python and the C controller.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from toolbox import export
+from toolbox.export.clearance import ClearanceSpec, generate_clearance, load_clearance
+from toolbox.geometry import CapsuleDistance
+
+from .config import ControllerConfig
+from .controllers import CONTROLLERS, HybridController
+from .safety import PAD_H, SafetyRows, safety_rows
+
+NAME = "manipulator"
+FOLDERS = {"step": "miqp", "recovery": "recovery", "rows": "rows"}
+TOP_MAKEFILE = """# The manipulator's exported controller: MIQP step, recovery step, safety rows.
+SUBDIRS = miqp recovery rows
+
+all:
+\tfor d in $(SUBDIRS); do $(MAKE) -C $$d all || exit 1; done
+
+check:
+\tfor d in $(SUBDIRS); do $(MAKE) -C $$d check || exit 1; done
+
+clean:
+\tfor d in $(SUBDIRS); do $(MAKE) -C $$d clean; done
+
+.PHONY: all check clean
+"""
+
+
+@dataclass
+class Recording:
+    """Inputs of each control step of a closed loop.
+
+    ``step`` and ``recovery``: ``(x0, params, previous)`` of every MIQP and recovery
+    MIQP call, the arguments of ``HybridMPC.solve``; ``rows``: ``(q, S0, S1, SR)`` of
+    every safety-row evaluation (rad, m).
+    """
+
+    step: list = field(default_factory=list)
+    recovery: list = field(default_factory=list)
+    rows: list = field(default_factory=list)
+
+
+class _Recorded:
+    """A HybridMPC (or ExportedMPC) whose step inputs are appended to a list."""
+
+    def __init__(self, mpc, sink: list) -> None:
+        self._mpc, self._sink = mpc, sink
+
+    def step(self, x0, params, **kw):
+        prev = self._mpc.memory[0]
+        self._sink.append((np.array(x0, float), {k: np.array(v, float)
+                                                 for k, v in params.items()},
+                           None if prev is None else np.array(prev, float)))
+        return self._mpc.step(x0, params, **kw)
+
+    @property
+    def memory(self):
+        return self._mpc.memory
+
+    @memory.setter
+    def memory(self, value) -> None:
+        self._mpc.memory = value
+
+    def __getattr__(self, name):
+        return getattr(self._mpc, name)
+
+
+class CHybridController(HybridController):
+    """The hybrid controller with its MIQP steps and safety rows in C.
+
+    Parameters
+    ----------
+    robot, cfg : as :class:`HybridController`.
+    export_dir : path, optional
+        A built :func:`export_manipulator` folder; None keeps the Python MIQPs and rows
+        (useful with ``record``).
+    record : Recording, optional
+        Collects the inputs of every MIQP, recovery MIQP and safety-row evaluation.
+    """
+
+    name = "hybrid_c"
+
+    def __init__(self, robot, cfg: ControllerConfig | None = None, export_dir=None,
+                 record: Recording | None = None, **options) -> None:
+        super().__init__(robot, cfg, **options)
+        self.record = record
+        self.rows_lib = None
+        if export_dir is not None:
+            out = Path(export_dir)
+            self.mpc = export.ExportedMPC(self.mpc, out / FOLDERS["step"])
+            self.recovery = export.ExportedMPC(self.recovery, out / FOLDERS["recovery"])
+            self.rows_lib = load_clearance(out / FOLDERS["rows"])
+            if self.rows_lib.max_rows != self.cfg.max_pairs or \
+                    self.rows_lib.nc != len(robot.capsules):
+                raise export.ExportError(f"{out} was exported for another robot or "
+                                         "max_pairs; export again")
+        if record is not None:
+            self.mpc = _Recorded(self.mpc, record.step)
+            self.recovery = _Recorded(self.recovery, record.recovery)
+
+    def safety_rows(self, q, geo, swept) -> SafetyRows:
+        if self.record is not None:
+            self.record.rows.append((np.array(q, float), swept.p0.copy(), swept.p1.copy(),
+                                     np.array(swept.radius, float)))
+        if self.rows_lib is None:
+            return super().safety_rows(q, geo, swept)
+        E, H, pairs = self.rows_lib.rows(q, swept.p0, swept.p1, swept.radius)
+        pd = self.rows_lib.pair_data()
+        s, t, normal = pd["s"], pd["t"], pd["normal"]
+        axis_a = geo.P0[:, None] + s[..., None] * (geo.P1 - geo.P0)[:, None]
+        axis_b = swept.p0[None] + t[..., None] * (swept.p1 - swept.p0)[None]
+        RA, RB = geo.radii[:, None, None], np.asarray(swept.radius)[None, :, None]
+        dist = CapsuleDistance(pd["distance"], axis_a + RA * normal, axis_b - RB * normal,
+                               normal, axis_a, axis_b, s, t)
+        return SafetyRows(E, H, pairs, dist, pd["jacobian"])
+
+
+def register() -> None:
+    """Make ``run(..., controller="hybrid_c", controller_options={"export_dir": ...})``
+    available (adds :class:`CHybridController` to ``CONTROLLERS``)."""
+    CONTROLLERS.setdefault(CHybridController.name, CHybridController)
+
+
+def record_run(robot, scenario, cfg: ControllerConfig | None = None,
+               t_max: float = 12.0) -> tuple[Recording, dict]:
+    """Inputs of every step of a Python closed loop (``t_max`` s of ``scenario``)."""
+    from .run import run
+
+    register()
+    rec = Recording()
+    metrics, _ = run(robot, scenario, CHybridController.name, cfg, t_max=t_max,
+                     controller_options={"record": rec})
+    return rec, metrics
+
+
+def clearance_spec(robot, cfg: ControllerConfig, n_obstacles: int) -> ClearanceSpec:
+    """The controller's safety rows against ``n_obstacles`` swept capsules."""
+    return ClearanceSpec(robot.casadi_capsule_endpoints(),
+                         np.array([c.radius for c in robot.capsules]), n_obstacles,
+                         cfg.max_pairs, cfg.pair_cutoff, cfg.d_min, PAD_H)
+
+
+def export_manipulator(out_dir, robot=None, cfg: ControllerConfig | None = None, *,
+                       scenario=None, recording: Recording | None = None,
+                       t_max: float = 12.0, daqp_source=None, build: bool = True,
+                       check: bool = True, force: bool = False) -> dict:
+    """Export the MIQP step, the recovery step and the safety rows into ``out_dir``.
+
+    Parameters
+    ----------
+    out_dir : path
+    robot : robots.Robot, optional
+        Default YuMi-left (4 base joints).
+    cfg : ControllerConfig, optional
+        Paper defaults; ``stagewise_swept`` is not exported (per-stage H).
+    scenario : optional
+        Scenario of the recorded closed loop that gives the test vectors (default
+        ``paper``).
+    recording : Recording, optional
+        Use these recorded inputs instead of running a closed loop.
+    t_max : float
+        Length of the recorded closed loop, s.
+    daqp_source : path, optional
+        DAQP 0.11 sources (default: the cached sdist).
+    build, check : bool
+        Run ``make`` (and ``make check``) in each folder.
+    force : bool
+        Regenerate even where the hash matches.
+
+    Returns
+    -------
+    dict
+        ``{"step", "recovery", "rows"}`` -> :class:`toolbox.export.Generated`, and
+        ``"log"`` with the build output when built.
+    """
+    from robots import load_robot
+    from robots.human import load_scenario
+
+    robot = robot or load_robot("yumi_left")
+    cfg = cfg or ControllerConfig()
+    if cfg.stagewise_swept:
+        raise export.ExportError("stagewise_swept=True is not exported (per-stage H); "
+                                 "export with the paper's single swept volume")
+    out = Path(out_dir)
+    if recording is None:
+        recording, _ = record_run(robot, scenario or load_scenario("paper"), cfg, t_max)
+    if not recording.step or not recording.rows:
+        raise export.ExportError("the recording has no steps; record a longer closed loop")
+    ctrl = HybridController(robot, cfg)
+    gens = {
+        "step": export.generate(ctrl.mpc, out / FOLDERS["step"], NAME,
+                                daqp_source_path=daqp_source, params=recording.step[0][1],
+                                test_cases=recording.step, force=force),
+        "recovery": export.generate(ctrl.recovery, out / FOLDERS["recovery"],
+                                    f"{NAME}_recovery", daqp_source_path=daqp_source,
+                                    params=recording.step[0][1],
+                                    test_cases=recording.recovery or recording.step[:20],
+                                    force=force),
+    }
+
+    def reference(q, S0, S1, SR):
+        rows = safety_rows(robot.snapshot(q), S0, S1, SR, cfg)
+        return rows.E, rows.H, rows.pairs
+
+    spec = clearance_spec(robot, cfg, len(recording.rows[0][1]))
+    gens["rows"] = generate_clearance(spec, out / FOLDERS["rows"], f"{NAME}_rows",
+                                      test_cases=recording.rows,
+                                      reference=reference, force=force)
+    (out / "Makefile").write_text(TOP_MAKEFILE)
+    (out / "README.txt").write_text(
+        "The manipulator's exported controller (see docs/export.md):\n"
+        "  miqp/manipulator.h                MIQP step\n"
+        "  recovery/manipulator_recovery.h   recovery MIQP step (slacked safety rows)\n"
+        "  rows/manipulator_rows.h           safety rows E, H\n"
+        "make builds all three, make check compares them with the Python controller on\n"
+        f"the recorded steps ({len(recording.step)} steps, {len(recording.recovery)} "
+        f"recovery steps, {len(recording.rows)} row evaluations).\n")
+    if build:
+        gens["log"] = "".join(export.build(out / sub, check=check)
+                              for sub in FOLDERS.values())
+    return gens
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Export (if needed) and run the paper scenario with the Python and the C controller."""
+    from robots import load_robot
+    from robots.human import load_scenario
+
+    from .run import run
+
+    ap = argparse.ArgumentParser(description=main.__doc__)
+    ap.add_argument("--out", required=True, help="export folder")
+    ap.add_argument("--scenario", default="paper")
+    ap.add_argument("--t-max", type=float, default=90.0)
+    args = ap.parse_args(argv)
+    robot, scenario = load_robot("yumi_left"), load_scenario(args.scenario)
+    export_manipulator(args.out, robot)
+    register()
+    result = {}
+    for label, name, opts in (("python", "hybrid", {}),
+                              ("c", CHybridController.name, {"export_dir": args.out})):
+        m, _ = run(robot, scenario, name, t_max=args.t_max, controller_options=opts)
+        result[label] = {k: m[k] for k in ("completed", "task_time_s", "steps", "contacts",
+                                           "fallbacks", "mode_fraction", "solve_time_ms")}
+    json.dump(result, sys.stdout, indent=1)
+    print()
+    same = result["python"]["task_time_s"] == result["c"]["task_time_s"]
+    print(f"same task time: {same}")
+    return 0 if same else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
