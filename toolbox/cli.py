@@ -132,7 +132,13 @@ def cmd_export(module, args, opts) -> int:
     """Write (and build and check) the C code of one MPC step."""
     from . import export
 
-    args.no_eliminate = True           # the applied inputs stay decisions (exact)
+    if hasattr(module, "export"):
+        # a problem that exports more than its MPC step (the manipulator: its safety
+        # rows and recovery step too) does it itself
+        values = {name: getattr(args, name) for name in opts}
+        print(module.export(args.out, name=args.name, daqp_source=args.daqp_source,
+                            build=not args.no_build, **values))
+        return 0
     problem, mpc = _build(module, args, opts)
     name = args.name or problem.name
     gen = export.generate(mpc, args.out, name, daqp_source_path=args.daqp_source,

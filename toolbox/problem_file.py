@@ -72,7 +72,8 @@ class Problem:
         return self.params(k) if callable(self.params) else self.params
 
 
-BANK = {"bemporad_morari": "problems.bemporad_morari"}
+BANK = {"bemporad_morari": "problems.bemporad_morari",
+        "manipulator": "problems.manipulator.exported"}
 
 
 def load_problem_module(spec: str) -> ModuleType:

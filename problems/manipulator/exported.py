@@ -32,9 +32,11 @@ from pathlib import Path
 
 import numpy as np
 
-from toolbox import export
+from toolbox import export as cexport
+from toolbox.errors import ModelError
 from toolbox.export.clearance import ClearanceSpec, generate_clearance, load_clearance
 from toolbox.geometry import CapsuleDistance
+from toolbox.problem_file import Option
 
 from .config import ControllerConfig
 from .controllers import CONTROLLERS, HybridController
@@ -119,12 +121,12 @@ class CHybridController(HybridController):
         self.rows_lib = None
         if export_dir is not None:
             out = Path(export_dir)
-            self.mpc = export.ExportedMPC(self.mpc, out / FOLDERS["step"])
-            self.recovery = export.ExportedMPC(self.recovery, out / FOLDERS["recovery"])
+            self.mpc = cexport.ExportedMPC(self.mpc, out / FOLDERS["step"])
+            self.recovery = cexport.ExportedMPC(self.recovery, out / FOLDERS["recovery"])
             self.rows_lib = load_clearance(out / FOLDERS["rows"])
             if self.rows_lib.max_rows != self.cfg.max_pairs or \
                     self.rows_lib.nc != len(robot.capsules):
-                raise export.ExportError(f"{out} was exported for another robot or "
+                raise cexport.ExportError(f"{out} was exported for another robot or "
                                          "max_pairs; export again")
         if record is not None:
             self.mpc = _Recorded(self.mpc, record.step)
@@ -211,19 +213,19 @@ def export_manipulator(out_dir, robot=None, cfg: ControllerConfig | None = None,
     robot = robot or load_robot("yumi_left")
     cfg = cfg or ControllerConfig()
     if cfg.stagewise_swept:
-        raise export.ExportError("stagewise_swept=True is not exported (per-stage H); "
+        raise cexport.ExportError("stagewise_swept=True is not exported (per-stage H); "
                                  "export with the paper's single swept volume")
     out = Path(out_dir)
     if recording is None:
         recording, _ = record_run(robot, scenario or load_scenario("paper"), cfg, t_max)
     if not recording.step or not recording.rows:
-        raise export.ExportError("the recording has no steps; record a longer closed loop")
+        raise cexport.ExportError("the recording has no steps; record a longer closed loop")
     ctrl = HybridController(robot, cfg)
     gens = {
-        "step": export.generate(ctrl.mpc, out / FOLDERS["step"], NAME,
+        "step": cexport.generate(ctrl.mpc, out / FOLDERS["step"], NAME,
                                 daqp_source_path=daqp_source, params=recording.step[0][1],
                                 test_cases=recording.step, force=force),
-        "recovery": export.generate(ctrl.recovery, out / FOLDERS["recovery"],
+        "recovery": cexport.generate(ctrl.recovery, out / FOLDERS["recovery"],
                                     f"{NAME}_recovery", daqp_source_path=daqp_source,
                                     params=recording.step[0][1],
                                     test_cases=recording.recovery or recording.step[:20],
@@ -248,9 +250,42 @@ def export_manipulator(out_dir, robot=None, cfg: ControllerConfig | None = None,
         f"the recorded steps ({len(recording.step)} steps, {len(recording.recovery)} "
         f"recovery steps, {len(recording.rows)} row evaluations).\n")
     if build:
-        gens["log"] = "".join(export.build(out / sub, check=check)
+        gens["log"] = "".join(cexport.build(out / sub, check=check)
                               for sub in FOLDERS.values())
     return gens
+
+
+#: options of ``hmpc export manipulator`` (this module is the problem file it loads)
+OPTIONS = {
+    "robot": Option("yumi_left", str, "robot: yumi_left, panda, ur5 or a URDF path"),
+    "scenario": Option("paper", str, "scenario of the recorded closed loop (test vectors)"),
+    "record_s": Option(12.0, float, "length of the recorded closed loop, s"),
+}
+
+
+def build(**_options):
+    """Not a single MPC problem: the manipulator runs with ``hmpc run manipulator``."""
+    raise ModelError("the manipulator is not a plain problem file; use `hmpc run "
+                     "manipulator` to simulate it and `hmpc export manipulator --out DIR` "
+                     "to export it")
+
+
+def export(out, *, name: str | None = None, daqp_source=None, build: bool = True,
+           robot: str = "yumi_left", scenario: str = "paper",
+           record_s: float = 12.0) -> str:
+    """``hmpc export manipulator --out DIR``: :func:`export_manipulator`; a summary."""
+    from robots import load_robot
+    from robots.human import load_scenario
+
+    if name not in (None, NAME):
+        raise ModelError(f"the manipulator export's C prefix is {NAME!r} (its three parts "
+                         f"are {NAME}_step, {NAME}_recovery_step, {NAME}_rows); drop --name")
+    gens = export_manipulator(out, load_robot(robot), scenario=load_scenario(scenario),
+                              t_max=record_s, daqp_source=daqp_source, build=build)
+    lines = [f"{'wrote' if g.regenerated else 'unchanged (same hash)'}: {g.out_dir} "
+             f"({len(g.files)} files)" for key, g in gens.items() if key != "log"]
+    lines += [ln for ln in gens.get("log", "").splitlines() if ln.startswith("matched")]
+    return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
