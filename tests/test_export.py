@@ -164,3 +164,146 @@ def test_changed_controller_regenerates(exported, tmp_path):
     changed = export.generate(other, tmp_path, "bm3", test_states=states)
     assert first.regenerated and not same.regenerated and changed.regenerated
     assert first.digest == same.digest != changed.digest
+
+
+# ---- the manipulator (YuMi-left, paper scenario): MIQP step, recovery, safety rows ----
+
+RECORD_S = 12.0          # 241 recorded steps (with the start-up step)
+
+
+@pytest.fixture(scope="session")
+def manipulator_export():
+    """Record a short closed loop of the paper scenario and export the manipulator once;
+    the folder is cached across sessions (regeneration and make are skipped when the
+    hash matches), under a lock against concurrent sessions."""
+    import fcntl
+
+    from robots import load_robot
+    from robots.human import load_scenario
+
+    from problems.manipulator.exported import export_manipulator, record_run
+    from toolbox.export.daqp_source import cache_dir
+
+    for tool in ("gcc", "make"):
+        if shutil.which(tool) is None:
+            pytest.skip(f"{tool} not found: the export test needs the system C compiler")
+    try:
+        src = export.daqp_source()
+    except export.ExportError as err:
+        pytest.skip(f"DAQP source distribution unavailable: {err}")
+    robot = load_robot("yumi_left")
+    scenario = load_scenario("paper")
+    rec, metrics = record_run(robot, scenario, t_max=RECORD_S)
+    out = cache_dir() / "tests" / "manipulator-export"
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out.parent / "manipulator-export.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        gens = export_manipulator(out, robot, recording=rec, daqp_source=src)
+    return robot, scenario, rec, out, gens
+
+
+def test_manipulator_recording_is_long_enough(manipulator_export):
+    _, _, rec, _, _ = manipulator_export
+    assert len(rec.step) >= 200 and len(rec.rows) >= 200
+    assert rec.recovery, "the recorded stretch should exercise the recovery problem"
+
+
+def test_manipulator_make_check_matches_python(manipulator_export):
+    _, _, rec, _, gens = manipulator_export
+    found = re.findall(r"matched (\d+) of (\d+)", gens["log"])
+    assert [int(a) for a, _ in found] == [int(b) for _, b in found], gens["log"]
+    assert [int(b) for _, b in found] == [len(rec.step), len(rec.recovery), len(rec.rows)]
+
+
+def _compare_steps(mpc, ctrl, cases):
+    bad, modes_seen = [], set()
+    for k, (x0, params, prev) in enumerate(cases):
+        sol = mpc.solve(x0, params, previous=prev)
+        pvec = mpc.parameter_vector(x0, params, prev)
+        u, modes, cost = ctrl.raw_step(x0, pvec[len(x0):])
+        if not sol.ok:
+            if ctrl.status == 0:
+                bad.append((k, "python found no solution"))
+            continue
+        if ctrl.status != 0:
+            bad.append((k, f"C status {ctrl.status}"))
+            continue
+        modes_seen.add(tuple(modes[0]))
+        if not _same(u, modes, cost, mpc.first_input(sol), np.asarray(sol.modes), sol.cost):
+            bad.append((k, u, mpc.first_input(sol), cost, sol.cost))
+    return bad, modes_seen
+
+
+def test_manipulator_step_from_c_matches_python(manipulator_export):
+    from problems.manipulator.controllers import HybridController
+    from problems.manipulator.exported import FOLDERS
+
+    robot, _, rec, out, _ = manipulator_export
+    py = HybridController(robot)
+    bad, seen = _compare_steps(py.mpc, export.load(out / FOLDERS["step"]), rec.step)
+    assert not bad, bad[:3]
+    bad, seen_rec = _compare_steps(py.recovery, export.load(out / FOLDERS["recovery"]),
+                                   rec.recovery)
+    assert not bad, bad[:3]
+    # first-stage modes (d1, d2): nominal, soft and hard all exercised
+    assert {(0, 0), (1, 0), (0, 1)} <= {tuple(map(int, m)) for m in seen | seen_rec}
+
+
+def test_manipulator_rows_from_c_equal_python(manipulator_export):
+    from problems.manipulator.config import ControllerConfig
+    from problems.manipulator.exported import FOLDERS
+    from problems.manipulator.safety import safety_rows
+
+    robot, _, rec, out, _ = manipulator_export
+    cfg = ControllerConfig()
+    lib = export.load_clearance(out / FOLDERS["rows"])
+    used = 0
+    for q, S0, S1, SR in rec.rows:
+        ref = safety_rows(robot.snapshot(q), S0, S1, SR, cfg)
+        E, H, pairs = lib.rows(q, S0, S1, SR)
+        np.testing.assert_allclose(E, ref.E, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(H, ref.H, rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(pairs, ref.pairs)
+        pd = lib.pair_data()
+        np.testing.assert_allclose(pd["distance"], ref.distances.distance, atol=1e-9)
+        np.testing.assert_allclose(pd["jacobian"], ref.jacobians, atol=1e-9)
+        used += len(pairs)
+    assert used > 0, "the recorded stretch never brought the human within the cutoff"
+
+
+def test_manipulator_closed_loop_on_c_library(manipulator_export):
+    """The paper scenario on the loaded C libraries: same task time, modes and path."""
+    from problems.manipulator.exported import CHybridController, register
+    from problems.manipulator.run import run
+
+    robot, scenario, _, out, _ = manipulator_export
+    register()
+    m_py, log_py = run(robot, scenario, "hybrid")
+    m_c, log_c = run(robot, scenario, CHybridController.name,
+                     controller_options={"export_dir": out})
+    assert m_py["completed"] and m_c["completed"]
+    assert m_c["task_time_s"] == m_py["task_time_s"]
+    assert m_c["mode_fraction"] == m_py["mode_fraction"]
+    assert m_c["contacts"] == 0
+    assert log_c.mode == log_py.mode
+    np.testing.assert_allclose(np.asarray(log_c.q), np.asarray(log_py.q), atol=1e-6)
+
+
+def test_exported_mpc_refuses_another_controller(manipulator_export, exported):
+    _, out, _ = exported
+    from problems.manipulator.controllers import HybridController
+
+    robot = manipulator_export[0]
+    with pytest.raises(export.ExportError, match="another controller"):
+        export.ExportedMPC(HybridController(robot).mpc, out)
+
+
+def test_cli_export_manipulator_unchanged(manipulator_export, capsys):
+    """``hmpc export manipulator`` on the cached folder: nothing regenerated."""
+    from toolbox.cli import main
+
+    _, _, _, out, _ = manipulator_export
+    assert main(["export", "manipulator", "--out", str(out), "--record-s", str(RECORD_S),
+                 "--no-build"]) == 0
+    text = capsys.readouterr().out
+    assert text.count("unchanged (same hash)") == 3, text
