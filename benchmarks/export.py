@@ -1,19 +1,28 @@
 """The exported C step beside the Python controller, on the same inputs, in one run.
 
-    python benchmarks/export.py [--states 300] [--horizon 5]
+    python benchmarks/export.py [--states 300] [--horizon 5] [--record-s 25]
+                                [--repeats 5] [--skip-bm] [--skip-manipulator]
 
-Exports Bemporad-Morari (condensed, ``eliminate=False`` as the export needs today),
-builds it with gcc -O3, and times, on the same seeded initial states: the C step called
-through ctypes (``ExportedController.raw_step``), ``HybridMPC.solve`` in Python, and the
-Python daqp backend alone on the same MIQPs.  Prints median, p99 and max, and how many
-first inputs agreed (1e-8) or had equal optimal costs (1e-6 rel).
+Bemporad-Morari (condensed, ``eliminate=False``) on seeded initial states, and the
+manipulator (YuMi-left, the controller's own problem with the product-factor
+elimination) on the steps recorded from a closed loop of the paper scenario.  For each:
+the C step timed inside C by the check program (``<name>_check testvectors.txt R``:
+once per input, and the best of ``R`` runs per input, which removes most of the
+scheduler noise of a shared machine), the C step called through ctypes
+(``ExportedController.raw_step``), ``HybridMPC.solve`` in Python, and the Python daqp
+backend alone on the same MIQPs.  Prints median, p99 and max, and how many first
+inputs agreed (1e-8) or had equal optimal costs (1e-6 rel).  The manipulator's export
+is cached under ``~/.cache/hmpc/bench`` (rebuilt only when the controller changes).
 """
 
 from __future__ import annotations
 
 import argparse
+import re
+import subprocess
 import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -28,44 +37,125 @@ def stats(seconds: list[float]) -> str:
     return f"median {np.median(a):.3f}  p99 {np.percentile(a, 99):.3f}  max {a.max():.3f} ms"
 
 
+def c_times(folder: Path, name: str, repeats: int) -> list[str]:
+    """The check program's own timing lines (once per input, then best of ``repeats``)."""
+    lines = []
+    for r in (1, repeats):
+        run = subprocess.run([f"./{name}_check", "testvectors.txt", str(r)], cwd=folder,
+                             capture_output=True, text=True)
+        found = re.search(r"median ([\d.]+) us, p99 ([\d.]+) us, max ([\d.]+) us",
+                          run.stdout)
+        matched = re.search(r"matched \d+ of \d+", run.stdout)
+        if found:
+            med, p99, mx = (float(v) / 1e3 for v in found.groups())
+            label = "once per input" if r == 1 else f"best of {r} per input"
+            lines.append(f"C step inside C ({label}):".ljust(42) +
+                         f"median {med:.3f}  p99 {p99:.3f}  max {mx:.3f} ms  "
+                         f"[{matched.group(0) if matched else '?'}]")
+    return lines
+
+
+def compare(mpc, ctrl, cases) -> tuple[list, list, list, int, int]:
+    """Times of the C step (ctypes), HybridMPC.solve and the backend alone; agreement."""
+    t_c, t_py, t_be, agree, both = [], [], [], 0, 0
+    for x0, params, prev in cases:
+        pvec = mpc.parameter_vector(x0, params, prev)
+        t0 = time.perf_counter()
+        u, _, cost = ctrl.raw_step(x0, pvec[len(x0):])
+        t_c.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        sol = mpc.solve(x0, params, previous=prev)
+        t_py.append(time.perf_counter() - t0)
+        q = mpc.miqp(x0, params, prev)
+        t0 = time.perf_counter()
+        solve(q, "daqp")
+        t_be.append(time.perf_counter() - t0)
+        if sol.ok:
+            both += 1
+            if ctrl.status == 0 and (np.allclose(u, mpc.first_input(sol), atol=1e-8, rtol=0)
+                                     or abs(cost - sol.cost) <= 1e-6 * max(1.0, abs(sol.cost))):
+                agree += 1
+    return t_c, t_py, t_be, agree, both
+
+
+def report(title: str, folder: Path, name: str, mpc, cases, repeats: int) -> None:
+    ctrl = export.load(folder)
+    t_c, t_py, t_be, agree, both = compare(mpc, ctrl, cases)
+    print(title)
+    for line in c_times(folder, name, repeats):
+        print(line)
+    print(f"{'C step through ctypes:':42s}{stats(t_c)}")
+    print(f"{'HybridMPC.solve (Python):':42s}{stats(t_py)}")
+    print(f"{'Python daqp backend alone:':42s}{stats(t_be)}")
+    print(f"agreement where Python found a solution: {agree}/{both}")
+    print(f"ratio of medians Python solve / C (ctypes): {np.median(t_py) / np.median(t_c):.1f}")
+    print()
+
+
+def bemporad_morari_section(n_states: int, horizon: int, repeats: int) -> None:
+    p = bemporad_morari.build(horizon=horizon)
+    mpc = HybridMPC(p.system, p.cost, p.horizon, eliminate=False)
+    states = np.random.default_rng(0).uniform(-10, 10, (n_states, 2))
+    with tempfile.TemporaryDirectory() as tmp:
+        export.generate(mpc, tmp, "bm", test_states=states)
+        export.build(tmp)
+        report(f"Bemporad-Morari N={horizon}, {n_states} states in [-10, 10]^2", Path(tmp),
+               "bm", mpc, [(x0, None, None) for x0 in states], repeats)
+
+
+def manipulator_section(record_s: float, repeats: int) -> None:
+    from problems.manipulator.controllers import HybridController
+    from problems.manipulator.exported import FOLDERS, NAME, export_manipulator, record_run
+    from robots import load_robot
+    from robots.human import load_scenario
+    from toolbox.export.daqp_source import cache_dir
+
+    robot = load_robot("yumi_left")
+    rec, _ = record_run(robot, load_scenario("paper"), t_max=record_s)
+    out = cache_dir() / "bench" / "manipulator"
+    export_manipulator(out, robot, recording=rec, check=False)
+    py = HybridController(robot)
+    report(f"Manipulator (YuMi-left, paper scenario), MIQP step, {len(rec.step)} recorded "
+           "steps", out / FOLDERS["step"], NAME, py.mpc, rec.step, repeats)
+    if rec.recovery:
+        report(f"Manipulator recovery MIQP, {len(rec.recovery)} recorded steps",
+               out / FOLDERS["recovery"], f"{NAME}_recovery", py.recovery, rec.recovery,
+               repeats)
+    rows = export.load_clearance(out / FOLDERS["rows"])
+    from problems.manipulator.config import ControllerConfig
+    from problems.manipulator.safety import safety_rows
+
+    cfg = ControllerConfig()
+    t_c, t_py = [], []
+    for q, S0, S1, SR in rec.rows:
+        t0 = time.perf_counter()
+        rows.rows(q, S0, S1, SR)
+        t_c.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        safety_rows(robot.snapshot(q), S0, S1, SR, cfg)
+        t_py.append(time.perf_counter() - t0)
+    print(f"Manipulator safety rows, {len(rec.rows)} recorded evaluations")
+    run = subprocess.run([f"./{NAME}_rows_check"], cwd=out / FOLDERS["rows"],
+                         capture_output=True, text=True)
+    print(f"{'C rows inside C (check program):':42s}{run.stdout.strip()}")
+    print(f"{'C rows through ctypes:':42s}{stats(t_c)}")
+    print(f"{'Python (snapshot + safety_rows):':42s}{stats(t_py)}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--states", type=int, default=300)
     ap.add_argument("--horizon", type=int, default=5)
+    ap.add_argument("--record-s", type=float, default=25.0,
+                    help="recorded closed loop of the paper scenario, s (25: the whole task)")
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--skip-bm", action="store_true")
+    ap.add_argument("--skip-manipulator", action="store_true")
     args = ap.parse_args()
-    p = bemporad_morari.build(horizon=args.horizon)
-    mpc = HybridMPC(p.system, p.cost, p.horizon, eliminate=False)
-    rng = np.random.default_rng(0)
-    states = rng.uniform(-10, 10, (args.states, 2))
-    with tempfile.TemporaryDirectory() as tmp:
-        export.generate(mpc, tmp, "bm")
-        export.build(tmp)
-        ctrl = export.load(tmp)
-        t_c, t_py, t_be, agree, both = [], [], [], 0, 0
-        for x0 in states:
-            pvec = mpc.parameter_vector(x0)
-            t0 = time.perf_counter()
-            out = ctrl.raw_step(x0, pvec[x0.size:])
-            t_c.append(time.perf_counter() - t0)
-            t0 = time.perf_counter()
-            sol = mpc.solve(x0)
-            t_py.append(time.perf_counter() - t0)
-            q = mpc.miqp(x0)
-            t0 = time.perf_counter()
-            solve(q, "daqp")
-            t_be.append(time.perf_counter() - t0)
-            if sol.ok:
-                both += 1
-                u0, _, cost = out[0], out[1], out[2]
-                if np.allclose(u0, mpc.first_input(sol), atol=1e-8) or \
-                        abs(cost - sol.cost) <= 1e-6 * max(1.0, abs(sol.cost)):
-                    agree += 1
-    print(f"Bemporad-Morari N={args.horizon}, {args.states} states in [-10, 10]^2")
-    print(f"C step through ctypes:        {stats(t_c)}")
-    print(f"HybridMPC.solve (Python):     {stats(t_py)}")
-    print(f"Python daqp backend alone:    {stats(t_be)}")
-    print(f"agreement where Python found a solution: {agree}/{both}")
-    print(f"ratio of medians Python / C: {np.median(t_py) / np.median(t_c):.1f}")
+    if not args.skip_bm:
+        bemporad_morari_section(args.states, args.horizon, args.repeats)
+    if not args.skip_manipulator:
+        manipulator_section(args.record_s, args.repeats)
 
 
 if __name__ == "__main__":

@@ -178,10 +178,9 @@ def manipulator_export():
     hash matches), under a lock against concurrent sessions."""
     import fcntl
 
+    from problems.manipulator.exported import export_manipulator, record_run
     from robots import load_robot
     from robots.human import load_scenario
-
-    from problems.manipulator.exported import export_manipulator, record_run
     from toolbox.export.daqp_source import cache_dir
 
     for tool in ("gcc", "make"):

@@ -358,16 +358,27 @@ CHECK = r"""/* @NAME@_check: run the exported step on the exported test vectors 
 #define NU @NAME_U@_NU
 #define NB @NAME_U@_NB
 
+static int by_value(const void *a, const void *b) {
+    double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
+/* ./@NAME@_check [testvectors.txt [repeats]]: each vector is solved `repeats` times
+ * (default 1) and the fastest time of each counts in the printed median, p99, max. */
 int main(int argc, char **argv) {
     const char *path = argc > 1 ? argv[1] : "testvectors.txt";
+    int repeats = argc > 2 ? atoi(argv[2]) : 1;
     FILE *fp = fopen(path, "r");
-    int K, i, k, matched = 0, status_ok = 0;
+    int K, i, k, r, matched = 0, status_ok = 0;
     double x0[NX + 1], par[NPAR + 1], u_ref[NU + 1], u[NU + 1], J_ref, J, elapsed = 0.0;
+    double *times;
     int m_ref[NB + 1], m[NB + 1], st_ref;
     if (!fp || fscanf(fp, "%d", &K) != 1) { fprintf(stderr, "cannot read %s\n", path); return 2; }
+    if (repeats < 1) repeats = 1;
+    times = malloc((K > 0 ? K : 1) * sizeof(double));
     for (k = 0; k < K; k++) {
         struct timespec t0, t1;
-        int ok = 1, same_modes = 1, st;
+        int ok = 1, same_modes = 1, st = 0;
         for (i = 0; i < NX; i++) ok &= fscanf(fp, "%lf", &x0[i]) == 1;
         for (i = 0; i < NPAR; i++) ok &= fscanf(fp, "%lf", &par[i]) == 1;
         ok &= fscanf(fp, "%d", &st_ref) == 1;
@@ -375,10 +386,16 @@ int main(int argc, char **argv) {
         for (i = 0; i < NB; i++) ok &= fscanf(fp, "%d", &m_ref[i]) == 1;
         ok &= fscanf(fp, "%lf", &J_ref) == 1;
         if (!ok) { fprintf(stderr, "malformed test vector %d\n", k); return 2; }
-        clock_gettime(CLOCK_MONOTONIC, &t0);
-        st = @NAME@_step(x0, par, u, m, &J);
-        clock_gettime(CLOCK_MONOTONIC, &t1);
-        elapsed += (t1.tv_sec - t0.tv_sec) + 1e-9 * (t1.tv_nsec - t0.tv_nsec);
+        times[k] = INFINITY;
+        for (r = 0; r < repeats; r++) {
+            double dt;
+            clock_gettime(CLOCK_MONOTONIC, &t0);
+            st = @NAME@_step(x0, par, u, m, &J);
+            clock_gettime(CLOCK_MONOTONIC, &t1);
+            dt = (t1.tv_sec - t0.tv_sec) + 1e-9 * (t1.tv_nsec - t0.tv_nsec);
+            if (dt < times[k]) times[k] = dt;
+        }
+        elapsed += times[k];
         if (st != st_ref) {
             printf("vector %d: status %d, expected %d\n", k, st, st_ref);
             continue;
@@ -398,6 +415,13 @@ int main(int argc, char **argv) {
     fclose(fp);
     printf("matched %d of %d (statuses %d of %d); mean step %.1f us\n", matched, K,
            status_ok, K, K ? 1e6 * elapsed / K : 0.0);
+    if (K > 0) {
+        qsort(times, K, sizeof(double), by_value);
+        printf("step time (best of %d): median %.1f us, p99 %.1f us, max %.1f us\n",
+               repeats, 1e6 * times[K / 2], 1e6 * times[(int)(0.99 * (K - 1))],
+               1e6 * times[K - 1]);
+    }
+    free(times);
     return matched == K ? 0 : 1;
 }
 """
