@@ -306,3 +306,60 @@ def test_cli_export_manipulator_unchanged(manipulator_export, capsys):
                  "--no-build"]) == 0
     text = capsys.readouterr().out
     assert text.count("unchanged (same hash)") == 3, text
+
+
+def _doc_block(lang: str, needle: str) -> str:
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parent.parent / "docs" / "export.md").read_text()
+    blocks = [b for b in re.findall(rf"```{lang}\n(.*?)```", text, flags=re.S) if needle in b]
+    assert len(blocks) == 1, f"docs/export.md should have one {lang} block with {needle}"
+    return blocks[0]
+
+
+def test_docs_cpp_step_runs_on_recorded_steps(manipulator_export, tmp_path):
+    """The C++ example of docs/export.md (rows, parameters, step, recovery, eq. 5),
+    compiled against the three static libraries, gives the Python controller's
+    acceleration on recorded steps (recovery steps included)."""
+    import subprocess
+
+    from problems.manipulator.controllers import HybridController
+    from problems.manipulator.exported import FOLDERS
+    from toolbox.solution import Status
+
+    if shutil.which("g++") is None:
+        pytest.skip("g++ not found")
+    robot, _, rec, out, _ = manipulator_export
+    src = tmp_path / "step.cpp"
+    src.write_text(_doc_block("cpp", "manipulator_rows"))
+    exe = tmp_path / "step"
+    dirs = [out / FOLDERS[k] for k in ("step", "recovery", "rows")]
+    libs = [d / f"lib{n}.a" for d, n in zip(dirs, ("manipulator", "manipulator_recovery",
+                                                   "manipulator_rows"), strict=True)]
+    build = subprocess.run(["g++", "-O2", str(src), *[f"-I{d}" for d in dirs],
+                            *map(str, libs), "-lm", "-o", str(exe)],
+                           capture_output=True, text=True)
+    assert build.returncode == 0, build.stderr
+    py = HybridController(robot)
+    recovery_steps = 0
+    picks = list(range(0, len(rec.step), 6))
+    for k in picks:
+        x0, params, prev = rec.step[k]
+        q, S0, S1, SR = rec.rows[k]
+        assert np.allclose(params["q_now"], q) and np.allclose(x0[:4], q)
+        from toolbox.export.clearance import obstacle_array
+
+        nums = [*x0, *obstacle_array(S0, S1, SR).reshape(-1), *params["u_nom"].reshape(-1),
+                *params["u_dodge"].reshape(-1), *params["q_f"],
+                *(prev if prev is not None else np.zeros(2)), 0 if prev is None else 1]
+        run = subprocess.run([str(exe)], input=" ".join(repr(float(v)) for v in nums),
+                             capture_output=True, text=True)
+        sol = py.mpc.solve(x0, params, previous=prev)
+        if sol.status is Status.INFEASIBLE:
+            sol = py.recovery.solve(x0, params, previous=prev)
+            recovery_steps += 1
+        assert sol.ok and run.returncode == 0, (k, run.stdout, sol.status)
+        fields = run.stdout.split()
+        a_c = np.array(fields[fields.index("a") + 1:], float)
+        np.testing.assert_allclose(a_c, py._applied(sol, params), rtol=0, atol=1e-8)
+    assert recovery_steps > 0 or not rec.recovery

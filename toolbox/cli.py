@@ -147,7 +147,8 @@ def cmd_export(module, args, opts) -> int:
           f"({len(gen.files)} files, hash {gen.digest[:12]})")
     if not args.no_build:
         log = export.build(args.out, check=True)
-        print(log.strip().splitlines()[-1])
+        print("\n".join(ln for ln in log.splitlines()
+                        if ln.startswith(("matched", "step time"))))
     return 0
 
 

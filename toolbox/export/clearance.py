@@ -161,7 +161,7 @@ def generate_clearance(spec: ClearanceSpec, out_dir: str | Path, name: str, *,
     spec : ClearanceSpec
     out_dir : path
     name : str
-        C prefix: ``<name>_rows`` in ``<name>.h``.
+        C name: the function ``<name>`` (and ``<name>_pair_data``) in ``<name>.h``.
     test_cases : sequence of (q, S0 (NH, 3), S1 (NH, 3), SR (NH,))
         Inputs of the test vectors (rad, m).
     reference : callable ``(q, S0, S1, SR) -> (E (max_rows, n), H, pairs (k, 2))``
@@ -230,7 +230,7 @@ class ClearanceRowsLibrary:
         if not lib.is_file():
             raise ExportError(f"{lib} is missing; run toolbox.export.build({out!s})")
         self._lib = ctypes.CDLL(str(lib.resolve()))
-        self._rows = getattr(self._lib, f"{meta['name']}_rows")
+        self._rows = getattr(self._lib, meta["name"])
         self._rows.argtypes = [_D, _D, _D, _D, _I]
         self._rows.restype = ctypes.c_int
         self._pairs = getattr(self._lib, f"{meta['name']}_pair_data")
