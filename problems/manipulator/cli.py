@@ -3,7 +3,13 @@
     hmpc run manipulator --scenario paper --controller hybrid --out DIR
         [--robot yumi_left|panda|ur5|FILE.urdf] [--actuated j1,j2,...] [--backend daqp]
         [--scenario FILE.json] [--seed S] [--t-max 90] [--set name=value ...]
+        [--replay] [--viz live]
     hmpc compare manipulator --scenario paper --out DIR [--controllers hybrid,baseline,...]
+        [--replay] [--viz live]
+
+--replay writes DIR/replay.html (one per controller folder for compare): the run in 3D,
+offline, in one page.  --viz live streams the run to a meshcat viewer on 127.0.0.1 while
+it runs (its address is printed on stderr).
 """
 
 from __future__ import annotations
@@ -42,6 +48,13 @@ def _parser(prog: str, compare: bool) -> argparse.ArgumentParser:
                    help="override a controller setting (see ControllerConfig), repeatable")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.add_argument("--replay", action="store_true",
+                   help="also write replay.html, the run in 3D in one offline page")
+    p.add_argument("--replay-fps", type=float, default=20.0,
+                   help="frames per second of simulated time in replay.html (default 20)")
+    p.add_argument("--viz", choices=["live"], default=None,
+                   help="live: stream the run to a meshcat viewer on 127.0.0.1 (address "
+                        "printed on stderr)")
     if compare:
         p.add_argument("--controllers", default="hybrid,baseline,ssm,nominal")
     else:
@@ -73,15 +86,50 @@ def _setup(args):
     return robot, scenario, _config(args)
 
 
-def _one(robot, scenario, controller: str, cfg, args, out: Path) -> dict:
+def _one(robot, scenario, controller: str, cfg, args, out: Path, vis=None) -> dict:
     from .plots import save_figures
     from .run import run, save
 
+    on_step = None
+    if vis is not None:
+        from .live import LiveView
+
+        on_step = LiveView(robot, scenario, controller, cfg, vis=vis)
     metrics, log = run(robot, scenario, controller, cfg, t_max=args.t_max,
-                       progress=not args.quiet)
+                       progress=not args.quiet, on_step=on_step)
     save(out, metrics, log)
     save_figures(out, log, metrics, list(robot.actuated))
+    if args.replay:
+        from .replay import write_replay
+
+        write_replay(out, robot, scenario, log=log, metrics=metrics, cfg=cfg,
+                     fps=args.replay_fps)
     return metrics
+
+
+def _live(args):
+    """The meshcat viewer of ``--viz live`` (None without it)."""
+    if args.viz != "live":
+        return None
+    from .live import start_viewer
+
+    return start_viewer()
+
+
+def _end_live(vis) -> None:
+    """Keep the live view up until Enter when a person is at the terminal."""
+    if vis is None:
+        return
+    from .live import close_viewer
+
+    if sys.stdin.isatty():
+        print(f"live view: run finished, still at {vis.url()}; press Enter to close it",
+              file=sys.stderr, flush=True)
+        try:
+            input()
+        except (EOFError, KeyboardInterrupt):
+            pass
+    close_viewer(vis)
 
 
 def run_command(argv: list[str]) -> int:
@@ -90,7 +138,9 @@ def run_command(argv: list[str]) -> int:
     try:
         robot, scenario, cfg = _setup(args)
         out = Path(args.out)
-        m = _one(robot, scenario, args.controller, cfg, args, out)
+        vis = _live(args)
+        m = _one(robot, scenario, args.controller, cfg, args, out, vis)
+        _end_live(vis)
     except HybridError as err:
         print(f"hmpc run: error: {err}", file=sys.stderr)
         return 2
@@ -98,7 +148,7 @@ def run_command(argv: list[str]) -> int:
                                          "task_time_s", "contacts", "min_distance_m",
                                          "fallbacks")}, indent=2))
     print(f"wrote {out}/metrics.json, trajectory.npz, joints.png, modes.png, distance.png, "
-          "solve_times.png")
+          "solve_times.png" + (", replay.html" if args.replay else ""))
     return 0
 
 
@@ -112,7 +162,9 @@ def compare_command(argv: list[str]) -> int:
         if unknown:
             raise ModelError(f"unknown controller(s) {sorted(unknown)}; use {sorted(CONTROLLERS)}")
         out = Path(args.out)
-        results = {c: _one(robot, scenario, c, cfg, args, out / c) for c in names}
+        vis = _live(args)
+        results = {c: _one(robot, scenario, c, cfg, args, out / c, vis) for c in names}
+        _end_live(vis)
     except HybridError as err:
         print(f"hmpc compare: error: {err}", file=sys.stderr)
         return 2

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -38,6 +39,30 @@ class RunLog:
     phase: list = field(default_factory=list)
 
 
+@dataclass(frozen=True)
+class StepData:
+    """One control step as :func:`run` hands it to ``on_step``.
+
+    k : step index; t : time, s; q, qd : state at t, rad and rad/s; u : acceleration
+    applied over [t, t + Ts), rad/s^2; mode : active mode; human : the human state at t
+    the controller was given; distance : smallest true distance over the interval, m;
+    phase : current goal; fallback : the safe fallback was applied; info : the
+    controller's extras.
+    """
+
+    k: int
+    t: float
+    q: np.ndarray
+    qd: np.ndarray
+    u: np.ndarray
+    mode: str
+    human: object
+    distance: float
+    phase: str
+    fallback: bool
+    info: dict
+
+
 def true_distance(robot, q0, qd0, u, human_at, t: float, Ts: float, human0=None) -> float:
     """Smallest true robot-human distance over [t, t + Ts], sampled at SUBSTEPS instants.
 
@@ -62,8 +87,12 @@ def robot_speed(robot, q, qd) -> float:
 
 def run(robot, scenario, controller: str = "hybrid", cfg: ControllerConfig | None = None,
         iso: ISOConfig | None = None, t_max: float = 90.0, progress: bool = False,
-        controller_options: dict | None = None) -> tuple[dict, RunLog]:
+        controller_options: dict | None = None,
+        on_step: Callable[[StepData], None] | None = None) -> tuple[dict, RunLog]:
     """Run one controller until the task is done or ``t_max`` (s) passes.
+
+    ``on_step``, if given, is called after every control step with its
+    :class:`StepData` (e.g. a live view); it runs outside the timed part of the step.
 
     Returns
     -------
@@ -98,6 +127,9 @@ def run(robot, scenario, controller: str = "hybrid", cfg: ControllerConfig | Non
         dist = true_distance(robot, q, qd, u, scenario.state, t, Ts, human)
         v_r = robot_speed(robot, q, qd)
         _record(log, t, u, cmd, dist, iso.protective_distance(v_r), step_ms, task.phase)
+        if on_step is not None:
+            on_step(StepData(k, t, q, qd, u, cmd.mode, human, dist, task.phase,
+                             cmd.fallback, cmd.info))
         q = q + Ts * qd + 0.5 * Ts ** 2 * u
         qd = qd + Ts * u
         log.q.append(q.copy())

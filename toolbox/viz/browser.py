@@ -196,7 +196,9 @@ def open_page(page: str | Path, *, width: int = 1024, height: int = 768, ready: 
         JavaScript expression polled after the load event until it is true (e.g. that
         the scene is built); the screenshot is taken two frames later.
     evaluate : str, optional
-        JavaScript expression whose JSON value is returned in ``PageReport.value``.
+        JavaScript expression evaluated once the page is ready (a promise is awaited);
+        its JSON value is returned in ``PageReport.value``, and the screenshot is taken
+        two frames after it (so it may e.g. seek an animation).
     timeout : float
         Limit for the whole visit, s.
 
@@ -258,6 +260,8 @@ def _visit(pipe: _Pipe, url: str, width: int, height: int, ready: str,
         res = pipe.call("Runtime.evaluate", {"expression": evaluate, "returnByValue": True,
                                              "awaitPromise": True}, session=session)
         value = res.get("result", {}).get("value")
+        pipe.call("Runtime.evaluate", {"expression": _TWO_FRAMES, "awaitPromise": True},
+                  session=session)
     shot = pipe.call("Page.captureScreenshot", {"format": "png"}, session=session)
     return _report(pipe.events, base64.b64decode(shot["data"]), load_s, ready_s, value)
 

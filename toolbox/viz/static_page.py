@@ -15,6 +15,7 @@ import base64
 import html
 from pathlib import Path
 
+import msgpack
 import umsgpack
 
 __all__ = ["StaticWindow", "static_visualizer", "write_page", "viewer_javascript"]
@@ -26,6 +27,15 @@ def viewer_javascript() -> str:
 
     return (Path(meshcat.__file__).parent / "viewer" / "dist" / "main.min.js").read_text(
         encoding="utf-8")
+
+
+def _ext(obj):
+    """meshcat packs numpy arrays as umsgpack extension objects."""
+    if isinstance(obj, umsgpack.Ext):
+        return msgpack.ExtType(obj.type, obj.data)
+    if hasattr(obj, "item"):  # numpy scalars
+        return obj.item()
+    raise TypeError(f"cannot pack {type(obj).__name__} into a meshcat command")
 
 
 class _Node:
@@ -52,10 +62,11 @@ class StaticWindow:
     def __init__(self, single_precision: bool = True) -> None:
         self._root = _Node()
         self._animation: bytes | None = None
-        self._options = {"force_float_precision": "single"} if single_precision else {}
+        self._single = single_precision
 
     def _pack(self, data: dict) -> bytes:
-        return umsgpack.packb(data, **self._options)
+        # msgpack's C packer: umsgpack (what meshcat uses) takes seconds on a long animation
+        return msgpack.packb(data, use_single_float=self._single, default=_ext)
 
     def _node(self, path: str, create: bool = True) -> _Node | None:
         node = self._root
