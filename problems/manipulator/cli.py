@@ -90,6 +90,9 @@ def _one(robot, scenario, controller: str, cfg, args, out: Path, vis=None) -> di
     from .plots import save_figures
     from .run import run, save
 
+    if args.replay and not args.replay_fps > 0:
+        raise ModelError(f"--replay-fps must be > 0 (frames per second of simulated time), "
+                         f"got {args.replay_fps}")
     on_step = None
     if vis is not None:
         from .live import LiveView

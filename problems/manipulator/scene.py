@@ -32,8 +32,8 @@ MODE_COLORS = {"nominal": 0x2CA02C, "soft": 0xFF7F0E, "hard": 0xD62728,
                "avoidance": 0x9467BD, "scaled": 0xBCBD22, "stopped": 0x8C564B,
                "fallback": 0xE377C2}
 HUMAN_COLOR = 0x1F77B4
-SWEPT_COLOR = 0x17BECF
-SWEPT_OPACITY = 0.25
+SWEPT_COLOR = 0x9FB3C8
+SWEPT_OPACITY = 0.2
 TARGET_COLOR = 0xFFB000
 TABLE_COLOR = 0xD9C7A3
 TABLE_THICKNESS = 0.03  # m
@@ -164,11 +164,7 @@ class RunScene:
 
     def setup(self, vis, mode: str = "nominal") -> None:
         """Create every object on ``vis`` (a meshcat.Visualizer), with ``mode`` visible."""
-        vis["/Background"].set_property("top_color", BACKGROUND[0])
-        vis["/Background"].set_property("bottom_color", BACKGROUND[1])
-        vis["/Grid"].set_transform(_translation([0.0, 0.0, self.scenario.floor_height]))
-        vis["/Cameras/default"].set_transform(_translation(CAMERA_CENTRE))
-        vis["/Cameras/default/rotated/<object>"].set_property("position", list(CAMERA_OFFSET))
+        setup_view(vis, self.scenario.floor_height)
         geo = self.robot.snapshot(self._any_q())
         for i, (p0, p1, r) in enumerate(zip(geo.P0, geo.P1, geo.radii, strict=True)):
             verts, faces = capsule_mesh(float(r), float(np.linalg.norm(p1 - p0)))
@@ -266,6 +262,15 @@ class RunScene:
         if goal is not None:
             out["target"] = Pose(goal, np.array([0.0, 0.0, 0.0, 1.0]))
         return out
+
+
+def setup_view(vis, floor_height: float) -> None:
+    """Background, floor grid at ``floor_height`` (m) and camera of every run's scene."""
+    vis["/Background"].set_property("top_color", BACKGROUND[0])
+    vis["/Background"].set_property("bottom_color", BACKGROUND[1])
+    vis["/Grid"].set_transform(_translation([0.0, 0.0, floor_height]))
+    vis["/Cameras/default"].set_transform(_translation(CAMERA_CENTRE))
+    vis["/Cameras/default/rotated/<object>"].set_property("position", list(CAMERA_OFFSET))
 
 
 def _axis_poses(out: dict, paths: list[str], P0: np.ndarray, P1: np.ndarray) -> None:

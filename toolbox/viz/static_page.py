@@ -18,7 +18,8 @@ from pathlib import Path
 import msgpack
 import umsgpack
 
-__all__ = ["StaticWindow", "static_visualizer", "write_page", "viewer_javascript"]
+__all__ = ["StaticWindow", "static_visualizer", "write_page", "viewer_javascript",
+           "page_commands"]
 
 
 def viewer_javascript() -> str:
@@ -202,3 +203,14 @@ def write_page(vis, path: str | Path, title: str = "MeshCat", overlay_html: str 
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(window.get_scene(title, overlay_html, script), encoding="utf-8")
     return path
+
+
+def page_commands(page: str) -> list[dict]:
+    """The meshcat commands of a page written by :func:`write_page`, decoded (for checks).
+
+    Numpy arrays of meshes stay as ``msgpack.ExtType``.
+    """
+    start = page.index("var scene_commands = [") + len("var scene_commands = [")
+    body = page[start:page.index("];", start)]
+    return [msgpack.unpackb(base64.b64decode(item.strip().strip('"')), raw=False)
+            for item in body.split(",") if item.strip()]
