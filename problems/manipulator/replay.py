@@ -31,6 +31,7 @@ from toolbox.errors import ModelError
 from toolbox.viz import static_visualizer, write_page
 
 from .config import ControllerConfig
+from .controllers import CONTROLLERS
 from .scene import HUMAN_COLOR, MODE_COLORS, SWEPT_COLOR, TARGET_COLOR, RunScene
 
 __all__ = ["RunRecord", "load_run", "build_replay", "write_replay", "DEFAULT_FPS"]
@@ -127,7 +128,10 @@ def build_replay(robot, scenario, record: RunRecord, cfg: ControllerConfig | Non
                          "pass the settings the run used")
     stride = max(1, int(round(1.0 / (fps * record.Ts))))
     frame_fps = 1.0 / (stride * record.Ts)
-    modes = [m for m in dict.fromkeys(record.mode.tolist())]
+    used = set(record.mode.tolist())
+    order = [*getattr(CONTROLLERS.get(record.controller), "modes", ()), "fallback",
+             *sorted(used)]
+    modes = [m for m in dict.fromkeys(order) if m in used]  # the controller's order
     scene = RunScene(robot, scenario, record.controller, cfg, modes=modes)
     vis = static_visualizer()
     scene.setup(vis, record.mode[0])

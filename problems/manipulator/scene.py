@@ -21,6 +21,8 @@ from dataclasses import dataclass
 import meshcat.geometry as mg
 import numpy as np
 
+from toolbox.errors import HybridError
+
 from .config import ControllerConfig
 from .controllers import CONTROLLERS, swept_volumes
 from .task import task_configurations
@@ -152,12 +154,15 @@ class RunScene:
     # ---------------------------------------------------------------- paths
 
     def capsule_path(self, i: int) -> str:
+        """Scene path of robot capsule ``i`` (it carries the capsule's pose)."""
         return f"robot/capsule_{i}"
 
     def mode_path(self, i: int, mode: str) -> str:
+        """Scene path of capsule ``i``'s copy in ``mode``'s colour."""
         return f"robot/capsule_{i}/{mode}"
 
     def mode_paths(self, mode: str) -> list[str]:
+        """Scene paths of every capsule's copy in ``mode``'s colour."""
         return [self.mode_path(i, mode) for i in range(len(self.robot.capsules))]
 
     # ---------------------------------------------------------------- objects
@@ -216,7 +221,7 @@ class RunScene:
 
         try:
             shapes = visual_geometry(self.robot)
-        except Exception as err:  # a robot without a file, or one yourdfpy cannot read
+        except (HybridError, ImportError) as err:  # no file, or one yourdfpy cannot read
             log.info("no static visuals drawn: %s", err)
             return
         qa = self._any_q()
@@ -225,7 +230,7 @@ class RunScene:
             try:
                 Ma = self.robot.frame_placement(qa, shape.link).homogeneous
                 Mb = self.robot.frame_placement(qb, shape.link).homogeneous
-            except Exception:  # a link Pinocchio merged away
+            except HybridError:  # a link that is not a frame of the model
                 continue
             if not np.allclose(Ma, Mb, atol=1e-9):
                 continue
