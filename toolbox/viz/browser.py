@@ -10,11 +10,13 @@ become ready.
 from __future__ import annotations
 
 import base64
+import fcntl
 import json
 import os
 import queue
 import shutil
 import subprocess
+import sys
 import tempfile
 import threading
 import time
@@ -137,7 +139,10 @@ class _Pipe:
         msg = {"id": self._id, "method": method, "params": params or {}}
         if session:
             msg["sessionId"] = session
-        os.write(self._w, json.dumps(msg).encode() + b"\0")
+        try:
+            os.write(self._w, json.dumps(msg).encode() + b"\0")
+        except OSError:  # the browser closed its end
+            raise BrowserError(f"Chromium exited (code {self.proc.poll()})") from None
         deadline = time.monotonic() + timeout
         while True:
             reply = self._next(deadline)
@@ -159,22 +164,29 @@ class _Pipe:
                 return ev
 
 
+# Moves the DevTools pipe ends to fds 3 and 4 in a fresh process, then becomes the
+# browser (a preexec_fn would do it in the forked child, which is unsafe with threads; a
+# POSIX shell cannot name descriptors above 9).
+_MOVE_FDS = ("import os, sys; a, b = int(sys.argv[1]), int(sys.argv[2]); os.dup2(a, 3); "
+             "os.dup2(b, 4); os.close(a); os.close(b); os.execv(sys.argv[3], sys.argv[3:])")
+
+
 def _launch(exe: str, width: int, height: int, profile: str):
     to_chrome_r, to_chrome_w = os.pipe()
     from_chrome_r, from_chrome_w = os.pipe()
-
-    def child_fds() -> None:  # the DevTools pipe is fd 3 (commands in), fd 4 (replies out)
-        a, b = os.dup(to_chrome_r), os.dup(from_chrome_w)
-        os.dup2(a, 3)
-        os.dup2(b, 4)
-
-    proc = subprocess.Popen(
-        [exe, *CHROMIUM_FLAGS, "--remote-debugging-pipe", f"--user-data-dir={profile}",
-         f"--window-size={width},{height}", "about:blank"],
-        stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-        preexec_fn=child_fds, close_fds=False)
-    os.close(to_chrome_r)
-    os.close(from_chrome_w)
+    # copies above 10, so that moving one onto 3 or 4 cannot overwrite the other
+    a = fcntl.fcntl(to_chrome_r, fcntl.F_DUPFD_CLOEXEC, 10)
+    b = fcntl.fcntl(from_chrome_w, fcntl.F_DUPFD_CLOEXEC, 10)
+    try:
+        proc = subprocess.Popen(
+            [sys.executable, "-c", _MOVE_FDS, str(a), str(b), exe, *CHROMIUM_FLAGS,
+             "--remote-debugging-pipe", f"--user-data-dir={profile}",
+             f"--window-size={width},{height}", "about:blank"],
+            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            pass_fds=(a, b))
+    finally:
+        for fd in (a, b, to_chrome_r, from_chrome_w):
+            os.close(fd)
     return proc, _Pipe(proc, to_chrome_w, from_chrome_r)
 
 
