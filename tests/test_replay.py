@@ -284,3 +284,31 @@ def test_bad_replay_fps_is_a_clear_cli_error(tmp_path, capsys):
                  "--replay-fps", "0", "--quiet"])
     assert code == 2
     assert "--replay-fps must be > 0" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ the generic page tools
+
+def test_static_window_keeps_the_scene_as_meshcat_server_does():
+    import meshcat.geometry as mg
+
+    vis = static_visualizer()
+    vis["a/b"].set_object(mg.Box([1, 1, 1]))
+    vis["a/b"].set_property("visible", False)
+    vis["a/b"].set_object(mg.Sphere(0.5))                # replaces object and properties
+    vis["a/c"].set_transform(np.eye(4))
+    vis["d"].set_object(mg.Box([1, 2, 3]))
+    vis["d"].delete()
+    cmds = page_commands(vis.window.get_scene())
+    assert [(c["type"], c["path"]) for c in cmds] == [("set_object", "/meshcat/a/b"),
+                                                      ("set_transform", "/meshcat/a/c")]
+    assert cmds[0]["object"]["geometries"][0]["type"] == "SphereGeometry"
+
+
+def test_open_page_reports_javascript_errors_and_requests(chromium, tmp_path):
+    vis = static_visualizer()
+    page = write_page(vis, tmp_path / "bad.html",
+                      script="console.error('drawn wrong'); undefined_function();")
+    report = open_page(page, ready="typeof viewer !== 'undefined'")
+    assert any("drawn wrong" in e for e in report.errors)
+    assert any("undefined_function" in e for e in report.errors)
+    assert report.requests[0] == page.resolve().as_uri()
