@@ -72,15 +72,27 @@ class Problem:
         return self.params(k) if callable(self.params) else self.params
 
 
-BANK = {"bemporad_morari": "problems.bemporad_morari",
-        "manipulator": "problems.manipulator.exported"}
+#: Entry-point group through which packages register named problems (name -> module).
+PROBLEM_GROUP = "hmpc.problems"
+
+
+def bank() -> dict[str, str]:
+    """Named problems: ``{name: module}`` from the ``hmpc.problems`` entry points.
+
+    The toolbox names no problem itself; this project's own (``bemporad_morari``,
+    ``manipulator``) are registered in its ``pyproject.toml`` like anyone else's.
+    """
+    from importlib.metadata import entry_points
+
+    return {ep.name: ep.value for ep in entry_points(group=PROBLEM_GROUP)}
 
 
 def load_problem_module(spec: str) -> ModuleType:
     """Import a problem file by path or a bank problem by name."""
     path = Path(spec)
-    if spec in BANK:
-        return importlib.import_module(BANK[spec])
+    named = bank()
+    if spec in named:
+        return importlib.import_module(named[spec])
     if path.suffix == ".py":
         if not path.is_file():
             raise ModelError(f"problem file {spec} does not exist")
@@ -89,7 +101,7 @@ def load_problem_module(spec: str) -> ModuleType:
         mspec.loader.exec_module(module)
     else:
         raise ModelError(f"unknown problem {spec!r}: give a .py problem file or one of "
-                         f"{sorted(BANK)}")
+                         f"{sorted(named)}")
     if not hasattr(module, "build"):
         raise ModelError(f"problem file {spec} must define build(**options) -> Problem")
     return module
