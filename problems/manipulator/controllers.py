@@ -153,9 +153,7 @@ class HybridController(Controller):
             H = stagewise_bounds(rows, swept.growth,
                                  reach_growth(human.V0, human.V1, v_max, human.a_max, times))
         u_nom = self.nominal(q, qd, target)
-        q_ev = dodge_configuration(q, qd, geo.ee_position, self._ee_of(target),
-                                   geo.ee_jacobian, geo, rows, robot.q_lower,
-                                   robot.q_upper, c)
+        q_ev = self.dodge(q, qd, target, geo, rows, swept)
         u_dodge = self.dodge_tga.accelerations(q, qd, q_ev, c.Ts, c.N)
         params = {"u_nom": u_nom, "u_dodge": u_dodge, "q_f": target, "q_now": q,
                   "E": rows.E, "H": H}
@@ -167,6 +165,18 @@ class HybridController(Controller):
         """The safety rows at ``q`` against the swept capsules (a hook: the exported
         controller computes them in C, problems.manipulator.exported)."""
         return safety_rows(geo, swept.p0, swept.p1, swept.radius, self.cfg)
+
+    def dodge(self, q, qd, target, geo, rows, swept) -> np.ndarray:
+        """The dodge configuration q_ev (eq. 4, rad; a hook like :meth:`safety_rows`:
+        the exported controller computes it in C)."""
+        return dodge_configuration(q, qd, geo.ee_position, self._ee_of(target),
+                                   geo.ee_jacobian, geo, rows, self.robot.q_lower,
+                                   self.robot.q_upper, self.cfg)
+
+    def evasive(self, q, qd, target, rows) -> tuple[np.ndarray, bool]:
+        """The one-step evasive acceleration (rad/s^2) and whether its QP was solved
+        (a hook like :meth:`safety_rows`)."""
+        return one_step_avoidance(self.robot, self.cfg, q, qd, target, rows)
 
     def command(self, t, q, qd, target, human) -> Command:
         c = self.cfg
@@ -205,7 +215,7 @@ class HybridController(Controller):
                 self.mpc.memory = self.recovery.memory
                 return Command(self._applied(rec, params), self._mode(rec),
                                sol.solve_time_s + rec.solve_time_s, True, info)
-        u, ok = one_step_avoidance(self.robot, self.cfg, q, qd, target, rows)
+        u, ok = self.evasive(q, qd, target, rows)
         what = "one-step evasive correction" if ok else "braking"
         log.warning("t=%.2f s: MIQP %s (%s); %s", t, sol.status.value, sol.message, what)
         return Command(u if ok else self.brake(qd), "fallback", sol.solve_time_s, True, info)
