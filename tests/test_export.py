@@ -166,7 +166,8 @@ def test_changed_controller_regenerates(exported, tmp_path):
     assert first.digest == same.digest != changed.digest
 
 
-# ---- the manipulator (YuMi-left, paper scenario): MIQP step, recovery, safety rows ----
+# ---- the manipulator (YuMi-left, paper scenario): MIQP step, recovery, safety rows,
+# ---- dodge configuration q_ev, evasive QP, braking ----
 
 RECORD_S = 12.0          # 241 recorded steps (with the start-up step)
 
@@ -193,7 +194,9 @@ def manipulator_export():
     robot = load_robot("yumi_left")
     scenario = load_scenario("paper")
     rec, metrics = record_run(robot, scenario, t_max=RECORD_S)
-    out = cache_dir() / "tests" / "manipulator-export"
+    # the key names the export's layout (v2: dodge/ and fallback/ added), so that
+    # branches with another layout do not regenerate each other's cached folder
+    out = cache_dir() / "tests" / "manipulator-export-v2"
     out.mkdir(parents=True, exist_ok=True)
     with open(out.parent / "manipulator-export.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
@@ -203,7 +206,7 @@ def manipulator_export():
 
 def test_manipulator_recording_is_long_enough(manipulator_export):
     _, _, rec, _, _ = manipulator_export
-    assert len(rec.step) >= 200 and len(rec.rows) >= 200
+    assert len(rec.step) >= 200 and len(rec.rows) >= 200 and len(rec.dodge) == len(rec.step)
     assert rec.recovery, "the recorded stretch should exercise the recovery problem"
 
 
@@ -211,7 +214,9 @@ def test_manipulator_make_check_matches_python(manipulator_export):
     _, _, rec, _, gens = manipulator_export
     found = re.findall(r"matched (\d+) of (\d+)", gens["log"])
     assert [int(a) for a, _ in found] == [int(b) for _, b in found], gens["log"]
-    assert [int(b) for _, b in found] == [len(rec.step), len(rec.recovery), len(rec.rows)]
+    k = len(rec.dodge)
+    assert [int(b) for _, b in found] == [len(rec.step), len(rec.recovery), len(rec.rows),
+                                          k, k, k + 3]
 
 
 def _compare_steps(mpc, ctrl, cases):
@@ -270,8 +275,59 @@ def test_manipulator_rows_from_c_equal_python(manipulator_export):
     assert used > 0, "the recorded stretch never brought the human within the cutoff"
 
 
+def test_manipulator_dodge_from_c_equals_python(manipulator_export):
+    """q_ev (eq. 4) of the C library on every recorded evaluation, to 1e-9 rad, with the
+    kinetostatic field active in many of them."""
+    from problems.manipulator.config import ControllerConfig
+    from problems.manipulator.exported import FOLDERS, reference_parts
+    from problems.manipulator.safety import safety_rows
+    from problems.manipulator.safety_field import safety_field_torque
+    from toolbox.export.clearance import obstacle_array
+    from toolbox.export.library import load_library
+
+    robot, _, rec, out, _ = manipulator_export
+    cfg = ControllerConfig()
+    lib = load_library(out / FOLDERS["dodge"])
+    with_field = moved = 0
+    for q, qd, q_f, S0, S1, SR in rec.dodge:
+        ref = reference_parts(robot, cfg, q, qd, q_f, S0, S1, SR)
+        q_ev = lib.manipulator_dodge(q, qd, q_f, obstacle_array(S0, S1, SR).T)
+        np.testing.assert_allclose(q_ev, ref["q_ev"], rtol=0, atol=1e-9)
+        geo = robot.snapshot(q)
+        field = safety_field_torque(geo, safety_rows(geo, S0, S1, SR, cfg), qd, cfg)
+        with_field += bool(np.any(field != 0))
+        moved += bool(np.any(np.abs(q_ev - q) > 1e-3))
+    assert with_field >= 20 and moved >= 20, (with_field, moved)
+
+
+def test_manipulator_fallback_from_c_equals_python(manipulator_export):
+    """The evasive QP and the braking stop of the C library on the recorded states."""
+    from problems.manipulator.config import ControllerConfig
+    from problems.manipulator.exported import FOLDERS, reference_parts
+    from toolbox.export.library import load_library
+
+    robot, _, rec, out, _ = manipulator_export
+    cfg = ControllerConfig()
+    lib = load_library(out / FOLDERS["fallback"])
+    constrained = 0
+    for q, qd, q_f, S0, S1, SR in rec.dodge:
+        ref = reference_parts(robot, cfg, q, qd, q_f, S0, S1, SR)
+        u, flag = lib.manipulator_evasive(q, qd, q_f, ref["E"], ref["H"])
+        u_ref, ok = ref["evasive"]
+        assert (flag == 1) == ok
+        np.testing.assert_allclose(u, u_ref, rtol=0, atol=1e-9)
+        q1_step = cfg.Ts * np.asarray(qd) + 0.5 * cfg.Ts ** 2 * u
+        constrained += bool(np.any(ref["E"] @ q1_step > ref["H"] - 1e-9) or
+                            np.any(np.abs(u) > robot.a_max - 1e-9))
+        np.testing.assert_allclose(lib.manipulator_brake(qd), ref["brake"], rtol=0,
+                                   atol=1e-12)
+    assert constrained > 0, "no recorded state makes a constraint of the evasive QP active"
+    np.testing.assert_array_equal(lib.manipulator_brake(np.zeros(robot.n)), 0.0)
+
+
 def test_manipulator_closed_loop_on_c_library(manipulator_export):
-    """The paper scenario on the loaded C libraries: same task time, modes and path."""
+    """The paper scenario on the loaded C libraries (MIQPs, rows, q_ev, fallbacks):
+    same task time, modes and path."""
     from problems.manipulator.exported import CHybridController, register
     from problems.manipulator.run import run
 
@@ -305,7 +361,7 @@ def test_cli_export_manipulator_unchanged(manipulator_export, capsys):
     assert main(["export", "manipulator", "--out", str(out), "--record-s", str(RECORD_S),
                  "--no-build"]) == 0
     text = capsys.readouterr().out
-    assert text.count("unchanged (same hash)") == 3, text
+    assert text.count("unchanged (same hash)") == 5, text
 
 
 def _doc_block(lang: str, needle: str) -> str:
@@ -317,49 +373,95 @@ def _doc_block(lang: str, needle: str) -> str:
     return blocks[0]
 
 
-def test_docs_cpp_step_runs_on_recorded_steps(manipulator_export, tmp_path):
-    """The C++ example of docs/export.md (rows, parameters, step, recovery, eq. 5),
-    compiled against the three static libraries, gives the Python controller's
-    acceleration on recorded steps (recovery steps included)."""
+def _docs_program(out, tmp_path):
+    """The C++ control step of docs/export.md compiled against the five libraries."""
     import subprocess
 
-    from problems.manipulator.controllers import HybridController
     from problems.manipulator.exported import FOLDERS
-    from toolbox.solution import Status
 
     if shutil.which("g++") is None:
         pytest.skip("g++ not found")
-    robot, _, rec, out, _ = manipulator_export
     src = tmp_path / "step.cpp"
     src.write_text(_doc_block("cpp", "manipulator_rows"))
     exe = tmp_path / "step"
-    dirs = [out / FOLDERS[k] for k in ("step", "recovery", "rows")]
-    libs = [d / f"lib{n}.a" for d, n in zip(dirs, ("manipulator", "manipulator_recovery",
-                                                   "manipulator_rows"), strict=True)]
-    build = subprocess.run(["g++", "-O2", str(src), *[f"-I{d}" for d in dirs],
+    keys = ("step", "recovery", "rows", "dodge", "fallback")
+    names = ("manipulator", "manipulator_recovery", "manipulator_rows", "manipulator_dodge",
+             "manipulator_fallback")
+    dirs = [out / FOLDERS[k] for k in keys]
+    libs = [d / f"lib{n}.a" for d, n in zip(dirs, names, strict=True)]
+    build = subprocess.run(["g++", "-std=c++17", "-O2", str(src), *[f"-I{d}" for d in dirs],
                             *map(str, libs), "-lm", "-o", str(exe)],
                            capture_output=True, text=True)
     assert build.returncode == 0, build.stderr
-    py = HybridController(robot)
-    recovery_steps = 0
-    picks = list(range(0, len(rec.step), 6))
-    for k in picks:
-        x0, params, prev = rec.step[k]
-        q, S0, S1, SR = rec.rows[k]
-        assert np.allclose(params["q_now"], q) and np.allclose(x0[:4], q)
-        from toolbox.export.clearance import obstacle_array
+    return exe
 
-        nums = [*x0, *obstacle_array(S0, S1, SR).reshape(-1), *params["u_nom"].reshape(-1),
-                *params["u_dodge"].reshape(-1), *params["q_f"],
-                *(prev if prev is not None else np.zeros(2)), 0 if prev is None else 1]
-        run = subprocess.run([str(exe)], input=" ".join(repr(float(v)) for v in nums),
-                             capture_output=True, text=True)
-        sol = py.mpc.solve(x0, params, previous=prev)
-        if sol.status is Status.INFEASIBLE:
-            sol = py.recovery.solve(x0, params, previous=prev)
-            recovery_steps += 1
-        assert sol.ok and run.returncode == 0, (k, run.stdout, sol.status)
-        fields = run.stdout.split()
-        a_c = np.array(fields[fields.index("a") + 1:], float)
-        np.testing.assert_allclose(a_c, py._applied(sol, params), rtol=0, atol=1e-8)
-    assert recovery_steps > 0 or not rec.recovery
+
+def _run_docs_program(exe, q, qd, q_f, S0, S1, SR, prev, u_nom, u_dodge):
+    import subprocess
+
+    from toolbox.export.clearance import obstacle_array
+
+    def text(values) -> str:
+        return " ".join(repr(float(v)) for v in np.asarray(values, float).reshape(-1))
+
+    sensing = [*q, *qd, *obstacle_array(S0, S1, SR).reshape(-1), *q_f,
+               *(prev if prev is not None else np.zeros(2))]
+    stdin = f"{text(sensing)} {0 if prev is None else 1} {text(u_nom)} {text(u_dodge)}"
+    run = subprocess.run([str(exe)], input=stdin, capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    fields = run.stdout.split()
+    i, j = fields.index("q_ev"), fields.index("a")
+    return fields[1], np.array(fields[i + 1:j], float), np.array(fields[j + 1:], float)
+
+
+def _python_chain(py, robot, cfg, q, qd, q_f, S0, S1, SR, params, prev):
+    """The Python controller's answer at one state, branch by branch (HybridController
+    .command and ._fallback): mode, q_ev, acceleration."""
+    from problems.manipulator.exported import reference_parts
+    from toolbox.solution import Status
+
+    ref = reference_parts(robot, cfg, q, qd, q_f, S0, S1, SR)
+    params = dict(params, q_now=np.asarray(q), E=ref["E"], H=ref["H"])
+    x0 = np.concatenate([np.clip(q, robot.q_lower, robot.q_upper),
+                         np.clip(qd, -robot.v_max, robot.v_max)])
+    sol = py.mpc.solve(x0, params, previous=prev)
+    recovered = sol.status is Status.INFEASIBLE
+    if recovered:
+        sol = py.recovery.solve(x0, params, previous=prev)
+    if sol.status is Status.OPTIMAL:
+        return py._mode(sol), ref["q_ev"], py._applied(sol, params), recovered
+    u, ok = ref["evasive"]
+    return ("evasive" if ok else "brake", ref["q_ev"], u if ok else ref["brake"], recovered)
+
+
+def test_docs_cpp_step_runs_on_recorded_steps(manipulator_export, tmp_path):
+    """The C++ control step of docs/export.md (rows, q_ev, step, recovery, evasive QP,
+    braking) gives the Python controller's q_ev and acceleration on recorded steps
+    (recovery steps included) and, at a joint limit, ends in the evasive QP and in
+    braking as the Python controller does."""
+    from problems.manipulator.config import ControllerConfig
+    from problems.manipulator.controllers import HybridController
+
+    robot, _, rec, out, _ = manipulator_export
+    exe = _docs_program(out, tmp_path)
+    py, cfg = HybridController(robot), ControllerConfig()
+    seen, recovered = set(), 0
+    picks = [(k, None) for k in range(0, len(rec.step), 6)]
+    picks += [(100, (0.05, 1.0)), (100, (0.0, 1.0))]      # joint 0 at its upper limit
+    for k, at_limit in picks:
+        x0, params, prev = rec.step[k]
+        q, qd, q_f, S0, S1, SR = (np.array(a, float) for a in rec.dodge[k])
+        assert np.allclose(params["q_now"], q) and np.allclose(x0[4:], qd)
+        if at_limit is not None:
+            q[0], qd[0] = robot.q_upper[0] - at_limit[0], at_limit[1]
+        mode, q_ev, a = _run_docs_program(exe, q, qd, q_f, S0, S1, SR, prev,
+                                          params["u_nom"], params["u_dodge"])
+        mode_py, q_ev_py, a_py, rec_py = _python_chain(py, robot, cfg, q, qd, q_f, S0, S1,
+                                                       SR, params, prev)
+        recovered += rec_py and mode_py in ("nominal", "soft", "hard")
+        assert mode == mode_py, (k, mode, mode_py)
+        np.testing.assert_allclose(q_ev, q_ev_py, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(a, a_py, rtol=0, atol=1e-8)
+        seen.add(mode)
+    assert {"nominal", "evasive", "brake"} <= seen, seen
+    assert recovered > 0 or not rec.recovery

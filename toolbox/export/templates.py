@@ -51,6 +51,10 @@ int @NAME@_step(const double *x0, const double *params, double *u0, int *modes,
 void @NAME@_solution(double *w);
 /* Branch-and-bound nodes of the last step. */
 int @NAME@_nodes(void);
+/* The box x0 must lie in ([@NAME_U@_NX] each; +-1e30 for no bound): the step returns
+ * @NAME_U@_INFEASIBLE for an x0 outside it, so clip measured states into it first (as
+ * the Python controllers do).  Either pointer may be NULL. */
+void @NAME@_x0_bounds(double *lower, double *upper);
 
 /* Filling params: parameter k (the @NAME_U@_PARAM_* indices below) at stage
  * 0..@NAME_U@_HORIZON, its entries column-major (a matrix parameter M[r + rows * c]).
@@ -343,6 +347,14 @@ void @NAME@_previous(double *previous) {
 }
 
 int @NAME@_nodes(void) { return nodes_; }
+
+void @NAME@_x0_bounds(double *lower, double *upper) {
+    int i;
+    for (i = 0; i < NX; i++) {
+        if (lower) lower[i] = LBX0[i];
+        if (upper) upper[i] = UBX0[i];
+    }
+}
 """
 
 CHECK = r"""/* @NAME@_check: run the exported step on the exported test vectors and compare with
