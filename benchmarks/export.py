@@ -11,7 +11,8 @@ once per input, and the best of ``R`` runs per input, which removes most of the
 scheduler noise of a shared machine), the C step called through ctypes
 (``ExportedController.raw_step``), ``HybridMPC.solve`` in Python, and the Python daqp
 backend alone on the same MIQPs.  Prints median, p99 and max, and how many first
-inputs agreed (1e-8) or had equal optimal costs (1e-6 rel).  The manipulator's export
+inputs agreed (1e-8) or had equal optimal costs (1e-6 rel).  Then the manipulator's
+safety rows, q_ev, evasive QP and braking, C beside Python.  The manipulator's export
 is cached under ``~/.cache/hmpc/bench`` (rebuilt only when the controller changes).
 """
 
@@ -140,6 +141,55 @@ def manipulator_section(record_s: float, repeats: int) -> None:
     print(f"{'C rows inside C (check program):':42s}{run.stdout.strip()}")
     print(f"{'C rows through ctypes:':42s}{stats(t_c)}")
     print(f"{'Python (snapshot + safety_rows):':42s}{stats(t_py)}")
+    print()
+    parts_section(robot, cfg, rec, out)
+
+
+def parts_section(robot, cfg, rec, out: Path) -> None:
+    """q_ev, the evasive QP and braking: C (check program, ctypes) beside Python."""
+    from problems.manipulator.controllers import one_step_avoidance
+    from problems.manipulator.exported import FOLDERS, NAME
+    from problems.manipulator.safety import safety_rows
+    from problems.manipulator.safety_field import dodge_configuration
+    from toolbox.export.clearance import obstacle_array
+    from toolbox.export.library import load_library
+
+    dodge = load_library(out / FOLDERS["dodge"])
+    fallback = load_library(out / FOLDERS["fallback"])
+    times: dict[str, list[float]] = {k: [] for k in ("dodge_c", "dodge_py", "ev_c", "ev_py")}
+    worst = {"q_ev": 0.0, "evasive": 0.0}
+    for q, qd, q_f, S0, S1, SR in rec.dodge:
+        obst = obstacle_array(S0, S1, SR).T
+        t0 = time.perf_counter()
+        q_ev = dodge.manipulator_dodge(q, qd, q_f, obst)
+        times["dodge_c"].append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        geo = robot.snapshot(q)
+        rows = safety_rows(geo, S0, S1, SR, cfg)
+        ref = dodge_configuration(q, qd, geo.ee_position, robot.snapshot(q_f).ee_position,
+                                  geo.ee_jacobian, geo, rows, robot.q_lower, robot.q_upper,
+                                  cfg)
+        times["dodge_py"].append(time.perf_counter() - t0)
+        worst["q_ev"] = max(worst["q_ev"], float(np.max(np.abs(q_ev - ref))))
+        t0 = time.perf_counter()
+        u, _ = fallback.manipulator_evasive(q, qd, q_f, rows.E, rows.H)
+        times["ev_c"].append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        u_py, _ = one_step_avoidance(robot, cfg, q, qd, q_f, rows)
+        times["ev_py"].append(time.perf_counter() - t0)
+        worst["evasive"] = max(worst["evasive"], float(np.max(np.abs(u - u_py))))
+    print(f"Manipulator q_ev, evasive QP and braking, {len(rec.dodge)} recorded states")
+    for folder, lib in (("dodge", f"{NAME}_dodge"), ("fallback", f"{NAME}_fallback")):
+        run = subprocess.run([f"./{lib}_check"], cwd=out / FOLDERS[folder],
+                             capture_output=True, text=True)
+        for line in run.stdout.strip().splitlines():
+            print(f"{'C inside C (check program):':42s}{line}")
+    print(f"{'q_ev, C through ctypes:':42s}{stats(times['dodge_c'])}")
+    print(f"{'q_ev, Python (snapshot + rows + field):':42s}{stats(times['dodge_py'])}")
+    print(f"{'evasive QP, C through ctypes:':42s}{stats(times['ev_c'])}")
+    print(f"{'evasive QP, Python (numpy + daqp):':42s}{stats(times['ev_py'])}")
+    print(f"largest difference C - Python: q_ev {worst['q_ev']:.1e} rad, evasive "
+          f"{worst['evasive']:.1e} rad/s^2")
 
 
 def main() -> None:
