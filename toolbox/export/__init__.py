@@ -8,7 +8,9 @@ build -> load).
 * :func:`load` wraps the shared library with the controller's call, and
   :class:`ExportedMPC` gives it the interface of ``HybridMPC.step`` for closed loops;
 * :func:`generate_clearance` exports clearance rows (capsules on a kinematic chain
-  against obstacle capsules: distances, normals, point Jacobians) as C.
+  against obstacle capsules: distances, normals, point Jacobians) as C;
+* :func:`generate_library` exports CasADi functions (and dense QPs solved by DAQP) as a
+  small C library, :func:`load_library` wraps it.
 
 See docs/export.md.
 """
@@ -21,9 +23,11 @@ from .daqp_source import daqp_source
 from .describe import Description, describe
 from .errors import ExportError
 from .generate import Generated, default_test_states, generate
+from .library import CFunction, FunctionLibrary, generate_library, load_library
 from .loader import ExportedController, ExportedMPC, load
 
-__all__ = ["ClearanceRowsLibrary", "ClearanceSpec", "Description", "ExportError",
-           "ExportedController", "ExportedMPC", "Generated", "build", "daqp_source",
-           "default_test_states", "describe", "generate", "generate_clearance", "load",
-           "load_clearance"]
+__all__ = ["CFunction", "ClearanceRowsLibrary", "ClearanceSpec", "Description",
+           "ExportError", "ExportedController", "ExportedMPC", "FunctionLibrary",
+           "Generated", "build", "daqp_source", "default_test_states", "describe",
+           "generate", "generate_clearance", "generate_library", "load", "load_clearance",
+           "load_library"]
