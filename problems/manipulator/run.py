@@ -36,6 +36,7 @@ class RunLog:
     fallback: list = field(default_factory=list)
     status: list = field(default_factory=list)
     phase: list = field(default_factory=list)
+    faults: list = field(default_factory=list)   # per step: names of faults (faults.py)
 
 
 def true_distance(robot, q0, qd0, u, human_at, t: float, Ts: float, human0=None) -> float:
@@ -62,8 +63,11 @@ def robot_speed(robot, q, qd) -> float:
 
 def run(robot, scenario, controller: str = "hybrid", cfg: ControllerConfig | None = None,
         iso: ISOConfig | None = None, t_max: float = 90.0, progress: bool = False,
-        controller_options: dict | None = None) -> tuple[dict, RunLog]:
+        controller_options: dict | None = None, faults=None) -> tuple[dict, RunLog]:
     """Run one controller until the task is done or ``t_max`` (s) passes.
+
+    ``faults``, a :class:`~problems.manipulator.faults.FaultSpec`, injects faults and puts
+    the controller behind the guard that never lets the loop raise (None: neither).
 
     Returns
     -------
@@ -88,6 +92,13 @@ def run(robot, scenario, controller: str = "hybrid", cfg: ControllerConfig | Non
     log.qd.append(qd.copy())
     steps = int(round(t_max / Ts))
     _warm_up(ctrl, q, qd, task.target, scenario.state(0.0))
+    if faults is not None:
+        from robots.human.warp import warp
+
+        from .faults import guard
+
+        scenario = warp(scenario, speed=faults.speed)
+        ctrl = guard(ctrl, faults, steps)
     for k in range(steps):
         t = k * Ts
         human = scenario.state(t)
@@ -98,6 +109,7 @@ def run(robot, scenario, controller: str = "hybrid", cfg: ControllerConfig | Non
         dist = true_distance(robot, q, qd, u, scenario.state, t, Ts, human)
         v_r = robot_speed(robot, q, qd)
         _record(log, t, u, cmd, dist, iso.protective_distance(v_r), step_ms, task.phase)
+        log.faults.append(list(getattr(ctrl, "step_faults", ())))
         q = q + Ts * qd + 0.5 * Ts ** 2 * u
         qd = qd + Ts * u
         log.q.append(q.copy())
@@ -166,9 +178,17 @@ def metrics(log: RunLog, task: PickAndPlace, ctrl, robot, scenario,
         "solve_time_ms": _stats(solve),
         "step_time_ms": _stats(log.step_ms, (50, 99, 100)),
         "fallbacks": int(np.sum(log.fallback)),
+        "faults": _fault_counts(log.faults),
+        "human_speed_ratio_max": getattr(ctrl, "max_speed_ratio", None),
         "Ts": cfg.Ts,
         "N": cfg.N,
     }
+
+
+def _fault_counts(step_faults) -> dict:
+    from .faults import fault_counts
+
+    return fault_counts(step_faults)
 
 
 def save(out: Path, metrics_: dict, log: RunLog) -> None:
@@ -181,4 +201,5 @@ def save(out: Path, metrics_: dict, log: RunLog) -> None:
              distances=np.asarray(log.distance), swept_distances=np.asarray(log.swept_distance),
              s_p=np.asarray(log.s_p), solve_ms=np.asarray(log.solve_ms),
              step_ms=np.asarray(log.step_ms), fallback=np.asarray(log.fallback),
-             phase=np.asarray(log.phase))
+             phase=np.asarray(log.phase),
+             faults=np.asarray([";".join(f) for f in log.faults]))
