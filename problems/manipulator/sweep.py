@@ -1,0 +1,418 @@
+"""Monte Carlo sweeps of the manipulator controllers on dask.distributed.
+
+    hmpc sweep manipulator --runs N --controllers hybrid,baseline,ssm --seed S --out DIR
+        [--scheduler ADDRESS] [--workers K] [--robot yumi_left[,panda,ur5]]
+        [--t-max 45] [--duration 30] [--episode full|reach] [--fault NAME[=VALUE] ...]
+        [--set NAME=VALUE ...] [--report-only] [--quiet]
+
+Run ``i`` uses the random human of seed ``S + i`` (:func:`robots.human.random_scenario`)
+and, when several robots are given, a robot drawn from that seed; every controller of the
+sweep runs on the same scenario and robot.  One task per (run, controller) goes to the
+cluster: a :class:`distributed.LocalCluster` of ``--workers`` processes on this machine
+(default: one per core), or the scheduler at ``--scheduler``.  The client writes each
+result, as it arrives, to ``DIR/records/<run>_<controller>.json`` through a temporary
+file and ``os.replace``, so a record is either complete or absent.  Started again on the
+same DIR, a sweep skips every record that exists and parses and computes only the rest:
+an interrupted sweep loses at most the runs in flight.  ``DIR/sweep.json`` holds the
+settings; resuming with different settings (other than ``--runs``) is refused.
+
+Episodes: ``full`` runs the scenario from t = 0; ``reach`` starts it ``LEAD_S`` before the
+person's first reach into the workspace, so a short ``--t-max`` (3 s) still holds the
+dangerous part (the reduced horizon of the test suite).
+
+Faults (``--fault``, repeatable): ``solver_failure=P``, ``solver_timeout=P``,
+``measurement_nan=P``, ``measurement_missing=P`` (fractions of steps), ``burst=K``
+(measurement faults in bursts of K steps), ``occlusion`` (the hand is hidden during the
+first reach and appears at its target), ``speed=F`` (the person plays F times faster than
+the bounds assume), ``max_hold=S`` (s).  Every sweep runs the controllers behind the
+fault guard (:mod:`problems.manipulator.faults`), faults or not.
+
+At the end (or alone with ``--report-only``) the aggregate report is written:
+``DIR/report.json``, ``DIR/report.md`` and figures (:mod:`.sweep_report`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from toolbox.errors import HybridError, ModelError
+
+from .controllers import CONTROLLERS
+
+__all__ = ["SETTINGS_VERSION", "sweep", "sweep_command", "sweep_task", "scenario_for_run",
+           "read_records", "record_name"]
+
+SETTINGS_VERSION = 1
+LEAD_S = 0.5            # a reach episode starts this long before the first reach, s
+_FAULT_RATES = ("solver_failure", "solver_timeout", "measurement_nan", "measurement_missing")
+
+
+# ------------------------------------------------------------------------- one run
+
+def _first_reach(spec: dict) -> tuple[float, float] | None:
+    """Scenario times (s) when the first reach starts and when its hand is at the target."""
+    best = None
+    for frames in spec.get("arms", {}).values():
+        for a, b in zip(frames, frames[1:], strict=False):
+            if "rest" in a and "target" in b and (best is None or a["time"] < best[0]):
+                best = (float(a["time"]), float(b["time"]))
+    return best
+
+
+def scenario_for_run(settings: dict, run: int):
+    """The scenario of run ``run`` (episode start applied), its parameters, and the
+    occlusion window (run time, s) when the sweep asks for one."""
+    from robots.human import random_scenario
+    from robots.human.warp import warp
+
+    seed = settings["seed"] + run
+    base = random_scenario(seed, duration=settings["duration"])
+    reach = _first_reach(base.spec)
+    start = 0.0
+    if settings["episode"] == "reach" and reach is not None:
+        start = max(0.0, reach[0] - LEAD_S)
+    speed = float(settings["faults"].get("speed", 1.0))
+    occlusion = None
+    if settings["faults"].get("occlusion") and reach is not None:
+        t0 = max(0.0, (reach[0] - start) / speed)
+        occlusion = (t0, max((reach[1] - start) / speed - t0, settings["Ts"]))
+    params = {"seed": seed, "name": base.name, "duration_s": base.duration,
+              "episode": settings["episode"], "start_s": start, "speed_factor": speed,
+              "first_reach_s": list(reach) if reach else None,
+              "bounds": dict(base.spec["bounds"]),
+              "visits": len(base.spec.get("torso", [])) // 4,
+              "reaches": sum(sum(1 for f in fr if "target" in f) // 2
+                             for fr in base.spec.get("arms", {}).values())}
+    return warp(base, start=start), params, occlusion
+
+
+def _robot_for_run(settings: dict, run: int) -> str:
+    robots = settings["robots"]
+    if len(robots) == 1:
+        return robots[0]
+    rng = np.random.default_rng([settings["seed"] + run, 7])
+    return robots[int(rng.integers(len(robots)))]
+
+
+_ROBOTS: dict[str, object] = {}
+
+
+def _robot(name: str):
+    if name not in _ROBOTS:                 # one load per worker process, reused
+        from robots import load_robot
+
+        _ROBOTS[name] = load_robot(name)
+    return _ROBOTS[name]
+
+
+def sweep_task(settings: dict, run: int, controllers: list[str]) -> list[dict]:
+    """Run ``run`` of a sweep with each of ``controllers``: the records for ``DIR/records``.
+
+    Each record has the keys of metrics.json, plus ``run``, ``seed``, ``scenario_params``,
+    ``fault_spec`` and ``robot_choice``.  Runs on a worker (one scenario built for all the
+    controllers); deterministic for given settings.
+    """
+    from .config import ControllerConfig
+    from .faults import FaultSpec
+    from .run import run as run_once
+
+    for name in ("problems", "toolbox"):    # fault details are in the record, not the log
+        logging.getLogger(name).setLevel(logging.ERROR)
+    scenario, params, occlusion = scenario_for_run(settings, run)
+    robot_name = _robot_for_run(settings, run)
+    cfg = ControllerConfig(**settings["cfg"])
+    f = settings["faults"]
+    spec = FaultSpec(seed=params["seed"], occlusion=occlusion, speed=params["speed_factor"],
+                     burst=int(f.get("burst", 1)), max_hold_s=float(f.get("max_hold", 0.5)),
+                     **{k: float(f.get(k, 0.0)) for k in _FAULT_RATES})
+    out = []
+    for controller in controllers:
+        metrics, _ = run_once(_robot(robot_name), scenario, controller, cfg,
+                              t_max=settings["t_max"], faults=spec)
+        out.append({**metrics, "run": run, "seed": params["seed"], "robot_choice": robot_name,
+                    "scenario_params": params, "fault_spec": spec.to_dict()})
+    return out
+
+
+# ------------------------------------------------------------------------- records
+
+def record_name(run: int, controller: str) -> str:
+    """File name of a record in ``DIR/records``."""
+    return f"{run:06d}_{controller}.json"
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with open(tmp, "w") as fh:
+        fh.write(text)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def _parses(path: Path) -> bool:
+    try:
+        rec = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return False
+    return isinstance(rec, dict) and "contacts" in rec and "run" in rec
+
+
+def read_records(out: Path) -> list[dict]:
+    """Every record of the sweep in ``out`` that parses, sorted by run and controller."""
+    recs = []
+    for p in sorted((Path(out) / "records").glob("*.json")):
+        try:
+            rec = json.loads(p.read_text())
+        except (OSError, ValueError):
+            continue
+        if isinstance(rec, dict) and "contacts" in rec:
+            recs.append(rec)
+    return recs
+
+
+def _check_manifest(out: Path, settings: dict) -> None:
+    path = out / "sweep.json"
+    fixed = {k: v for k, v in settings.items() if k != "runs"}
+    if path.exists():
+        try:
+            old = json.loads(path.read_text())
+        except ValueError:
+            old = None
+        if isinstance(old, dict):
+            old_fixed = {k: v for k, v in old.items() if k != "runs"}
+            if old_fixed != fixed:
+                diff = sorted(k for k in set(old_fixed) | set(fixed)
+                              if old_fixed.get(k) != fixed.get(k))
+                raise ModelError(
+                    f"{out} holds a sweep with other settings ({', '.join(diff)} differ: "
+                    f"{ {k: old_fixed.get(k) for k in diff} }); resume it with the same "
+                    "options, or give a new --out")
+    out.mkdir(parents=True, exist_ok=True)
+    _write_atomic(path, json.dumps(settings, indent=2))
+
+
+# ------------------------------------------------------------------------- the sweep
+
+def _client(scheduler: str | None, workers: int | None):
+    from distributed import Client, LocalCluster
+
+    if scheduler:
+        return Client(scheduler), None
+    n = workers or os.cpu_count() or 1
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                           dashboard_address=None, silence_logs=logging.ERROR,
+                           env={"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"})
+    return Client(cluster), cluster
+
+
+def sweep(settings: dict, out: Path, scheduler: str | None = None, workers: int | None = None,
+          progress: bool = True) -> dict:
+    """Run (or resume) a sweep; returns record counts ``{"total", "resumed", "done",
+    "failed"}``.
+
+    Parameters
+    ----------
+    settings : dict
+        As built by :func:`settings_from_args` (runs, controllers, seed, robots, t_max,
+        duration, episode, faults, cfg, Ts).
+    out : pathlib.Path
+        Sweep folder; records go to ``out/records``.
+    scheduler : str, optional
+        Address of a running dask scheduler; default a LocalCluster.
+    workers : int, optional
+        LocalCluster worker processes (default: the number of cores).
+    """
+    from distributed import as_completed
+
+    out = Path(out)
+    _check_manifest(out, settings)
+    rec_dir = out / "records"
+    rec_dir.mkdir(exist_ok=True)
+    for stale in rec_dir.glob(".*.tmp"):     # a write cut short by a crash
+        stale.unlink(missing_ok=True)
+    todo, resumed = [], 0           # (run, controllers still missing)
+    for i in range(settings["runs"]):
+        missing = [c for c in settings["controllers"]
+                   if not _parses(rec_dir / record_name(i, c))]
+        resumed += len(settings["controllers"]) - len(missing)
+        if missing:
+            todo.append((i, missing))
+    total = settings["runs"] * len(settings["controllers"])
+    counts = {"total": total, "resumed": resumed, "done": 0, "failed": 0}
+    if not todo:
+        return counts
+    client, cluster = _client(scheduler, workers)
+    t0 = time.perf_counter()
+    try:
+        futures = {client.submit(sweep_task, settings, i, cs, pure=False,
+                                 key=f"sweep-{settings['seed']}-{i}-{os.getpid()}"): cs
+                   for i, cs in todo}
+        for fut in as_completed(futures):
+            try:
+                recs = fut.result()
+            except Exception as err:  # noqa: BLE001 - one bad run must not stop the sweep
+                counts["failed"] += len(futures[fut])
+                print(f"\nsweep: task {fut.key} failed: {type(err).__name__}: {err}",
+                      file=sys.stderr)
+                continue
+            for rec in recs:
+                _write_atomic(rec_dir / record_name(rec["run"], rec["controller"]),
+                              json.dumps(rec))
+                counts["done"] += 1
+            if progress:
+                _progress(counts, total - resumed, time.perf_counter() - t0)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    if progress:
+        print(file=sys.stderr)
+    return counts
+
+
+def _progress(counts: dict, todo: int, elapsed: float) -> None:
+    n = counts["done"] + counts["failed"]
+    rate = n / max(elapsed, 1e-9)
+    eta = (todo - n) / rate if rate > 0 else float("nan")
+    print(f"\rsweep: {counts['resumed'] + counts['done']}/{counts['total']} records "
+          f"({counts['resumed']} resumed, {counts['failed']} failed)  {rate:5.2f} /s  "
+          f"eta {eta:6.0f} s", end="", file=sys.stderr, flush=True)
+
+
+# ------------------------------------------------------------------------- command line
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="hmpc sweep", description=__doc__.split("\n")[0])
+    p.add_argument("problem", choices=["manipulator"], help="the problem (manipulator)")
+    p.add_argument("--runs", type=int, required=True, help="number of random scenarios")
+    p.add_argument("--controllers", default="hybrid,baseline,ssm",
+                   help="comma-separated controllers (default hybrid,baseline,ssm)")
+    p.add_argument("--seed", type=int, default=0, help="run i uses the scenario of seed S + i")
+    p.add_argument("--out", required=True, help="sweep folder (records, report)")
+    p.add_argument("--scheduler", default=None, help="address of a running dask scheduler")
+    p.add_argument("--workers", type=int, default=None,
+                   help="LocalCluster worker processes (default: one per core)")
+    p.add_argument("--robot", default="yumi_left",
+                   help="robot, or comma-separated robots drawn per run (yumi_left,panda,ur5)")
+    p.add_argument("--t-max", type=float, default=45.0, help="simulated time limit per run, s")
+    p.add_argument("--duration", type=float, default=30.0, help="scenario length, s")
+    p.add_argument("--episode", choices=("full", "reach"), default="full",
+                   help="full scenario, or a start just before the first reach")
+    p.add_argument("--fault", action="append", default=[], metavar="NAME[=VALUE]",
+                   help="inject a fault (see the module help), repeatable")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="override a controller setting (see ControllerConfig), repeatable")
+    p.add_argument("--report-only", action="store_true",
+                   help="only (re)write the report from the records in --out")
+    p.add_argument("--quiet", action="store_true", help="no progress line")
+    return p
+
+
+def _faults(items: list[str]) -> dict:
+    from .faults import FaultSpec
+
+    known = {*_FAULT_RATES, "burst", "occlusion", "speed", "max_hold"}
+    out: dict = {}
+    for item in items:
+        name, _, value = item.partition("=")
+        if name not in known:
+            raise ModelError(f"unknown fault {name!r}; use one of {sorted(known)}")
+        if name == "occlusion":
+            if value not in ("", "1", "true", "yes"):
+                raise ModelError("--fault occlusion takes no value")
+            out[name] = True
+            continue
+        try:
+            out[name] = int(value) if name == "burst" else float(value)
+        except ValueError:
+            raise ModelError(f"--fault {name}=VALUE needs a number, got {value!r}") from None
+    FaultSpec(**{k: v for k, v in out.items() if k not in ("occlusion", "max_hold")},
+              max_hold_s=out.get("max_hold", 0.5))      # the same checks as for run()
+    return out
+
+
+def settings_from_args(args) -> dict:
+    """Validated sweep settings (the content of ``DIR/sweep.json``) from parsed options."""
+    from .cli import _config
+
+    if args.runs < 1:
+        raise ModelError(f"--runs must be >= 1, got {args.runs}")
+    if args.workers is not None and args.workers < 1:
+        raise ModelError(f"--workers must be >= 1, got {args.workers}")
+    if not args.t_max > 0 or not args.duration > 0:
+        raise ModelError("--t-max and --duration must be positive times, s")
+    controllers = [c for c in args.controllers.split(",") if c]
+    unknown = sorted(set(controllers) - set(CONTROLLERS))
+    if unknown or not controllers:
+        raise ModelError(f"unknown controller(s) {unknown}; use some of {sorted(CONTROLLERS)}")
+    robots = [r for r in args.robot.split(",") if r]
+    if not robots:
+        raise ModelError("--robot needs at least one robot name or URDF path")
+    args.backend = "daqp"
+    cfg = _config(args)
+    overrides = {k: v for k, v in _parse_sets(args.set).items()}
+    return {"version": SETTINGS_VERSION, "runs": args.runs, "controllers": controllers,
+            "seed": args.seed, "robots": robots, "t_max": args.t_max,
+            "duration": args.duration, "episode": args.episode,
+            "faults": _faults(args.fault), "cfg": overrides, "Ts": cfg.Ts}
+
+
+def _parse_sets(items: list[str]) -> dict:
+    out = {}
+    for item in items:
+        name, _, value = item.partition("=")
+        try:
+            out[name] = json.loads(value)
+        except json.JSONDecodeError:
+            out[name] = value
+    return out
+
+
+def _check_robots(robots: list[str]) -> None:
+    from robots import load_robot
+
+    for name in robots:          # here, so that a bad name fails before any cluster starts
+        _ROBOTS[name] = load_robot(name)
+
+
+def sweep_command(argv: list[str]) -> int:
+    """``hmpc sweep manipulator ...``"""
+    from .sweep_report import write_report
+
+    args = _parser().parse_args(argv)
+    out = Path(args.out)
+    try:
+        if args.report_only:
+            if not (out / "records").is_dir():
+                raise ModelError(f"{out} has no records folder: run the sweep first")
+            report = write_report(out)
+        else:
+            settings = settings_from_args(args)
+            _check_robots(settings["robots"])
+            counts = sweep(settings, out, args.scheduler, args.workers, not args.quiet)
+            print(f"sweep: {counts['done']} records written, {counts['resumed']} already "
+                  f"there, {counts['failed']} failed, in {out / 'records'}")
+            report = write_report(out)
+            if counts["failed"]:
+                print("sweep: some runs failed; start the same command again to retry them",
+                      file=sys.stderr)
+                return 1
+    except HybridError as err:
+        print(f"hmpc sweep: error: {err}", file=sys.stderr)
+        return 2
+    print(report["markdown"])
+    print(f"wrote {out}/report.json, report.md and figures")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(sweep_command(sys.argv[1:]))

@@ -1,0 +1,187 @@
+"""The aggregate report of a sweep: per controller and hybrid against baseline.
+
+Per controller: runs, contacts (steps and runs with any), the distribution of the minimum
+true distance, time below the ISO/TS 15066 protective separation distance S_p, task
+completion rate, fallbacks, the per-run step time p99, and the faults logged.  Per
+scenario, the task time ratio hybrid / baseline where both completed, and the fraction of
+those runs where the hybrid was faster.  Written as ``report.json``, ``report.md`` and the
+figures ``min_distance.png``, ``task_time_ratio.png``, ``step_time_p99.png``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .sweep import read_records
+
+__all__ = ["aggregate", "write_report", "markdown"]
+
+
+def _q(values, qs=(0, 1, 5, 50, 95, 100)) -> dict:
+    a = np.asarray([v for v in values if v is not None], float)
+    return {("min" if q == 0 else "max" if q == 100 else f"p{q}"):
+            (float(np.percentile(a, q)) if a.size else None) for q in qs}
+
+
+def _per_controller(recs: list[dict]) -> dict:
+    contacts = np.array([r["contacts"] for r in recs])
+    below = [r["time_below_sp_s"] for r in recs]
+    p99 = [r["step_time_ms"]["p99"] for r in recs]
+    faults: dict[str, int] = {}
+    for r in recs:
+        for k, v in (r.get("faults") or {}).items():
+            faults[k] = faults.get(k, 0) + int(v)
+    completed = [r for r in recs if r["completed"]]
+    return {
+        "runs": len(recs),
+        "contact_steps": int(contacts.sum()),
+        "runs_with_contact": int(np.sum(contacts > 0)),
+        "contact_runs": [r["run"] for r in recs if r["contacts"] > 0],
+        "min_distance_m": _q([r["min_distance_m"] for r in recs]),
+        "time_below_sp_s": {"mean": float(np.mean(below)), "max": float(np.max(below)),
+                            "runs_below": int(np.sum(np.asarray(below) > 0))},
+        "completion_rate": len(completed) / len(recs),
+        "task_time_s": _q([r["task_time_s"] for r in completed], (0, 50, 100)),
+        "fallbacks": {"total": int(sum(r["fallbacks"] for r in recs)),
+                      "runs_with_fallback": int(sum(r["fallbacks"] > 0 for r in recs))},
+        "step_time_p99_ms": _q(p99, (50, 95, 100)),
+        "faults": dict(sorted(faults.items())),
+        "human_speed_ratio_max": _q([r.get("human_speed_ratio_max") for r in recs],
+                                    (50, 100)),
+    }
+
+
+def _ratios(by: dict[str, dict[int, dict]]) -> dict | None:
+    if "hybrid" not in by or "baseline" not in by:
+        return None
+    common = sorted(set(by["hybrid"]) & set(by["baseline"]))
+    both = [i for i in common
+            if by["hybrid"][i]["completed"] and by["baseline"][i]["completed"]]
+    ratio = {i: by["hybrid"][i]["task_time_s"] / by["baseline"][i]["task_time_s"]
+             for i in both}
+    vals = np.array(list(ratio.values()))
+    return {
+        "runs_compared": len(common),
+        "both_completed": len(both),
+        "only_hybrid_completed": sum(1 for i in common if by["hybrid"][i]["completed"]
+                                     and not by["baseline"][i]["completed"]),
+        "only_baseline_completed": sum(1 for i in common if by["baseline"][i]["completed"]
+                                       and not by["hybrid"][i]["completed"]),
+        "hybrid_faster_fraction": float(np.mean(vals < 1.0)) if vals.size else None,
+        "hybrid_not_slower_fraction": float(np.mean(vals <= 1.0 + 1e-9)) if vals.size else None,
+        "ratio": _q(vals, (0, 5, 50, 95, 100)),
+        "per_run": {str(i): ratio[i] for i in both},
+    }
+
+
+def aggregate(records: list[dict], settings: dict | None = None) -> dict:
+    """The report's numbers from sweep records (see the module notes)."""
+    by: dict[str, dict[int, dict]] = {}
+    for r in records:
+        by.setdefault(r["controller"], {})[r["run"]] = r
+    return {
+        "settings": settings,
+        "records": len(records),
+        "controllers": {c: _per_controller(list(rs.values())) for c, rs in by.items()},
+        "task_time_ratio_hybrid_baseline": _ratios(by),
+    }
+
+
+def _fmt(x, spec=".3f") -> str:
+    return "-" if x is None else format(x, spec)
+
+
+def markdown(report: dict) -> str:
+    """The report as markdown tables."""
+    lines = [f"Sweep report: {report['records']} records.", "",
+             "| controller | runs | runs with contact (steps) | min distance m: min / p5 / "
+             "median | time below S_p s: mean / max | completed | fallbacks (runs) | "
+             "step p99 ms: median / max | faults |", "|" + "---|" * 9]
+    for c, s in report["controllers"].items():
+        d, b, p = s["min_distance_m"], s["time_below_sp_s"], s["step_time_p99_ms"]
+        faults = ", ".join(f"{k} {v}" for k, v in s["faults"].items()) or "-"
+        lines.append(
+            f"| {c} | {s['runs']} | {s['runs_with_contact']} ({s['contact_steps']}) | "
+            f"{_fmt(d['min'])} / {_fmt(d['p5'])} / {_fmt(d['p50'])} | {b['mean']:.2f} / "
+            f"{b['max']:.2f} | {s['completion_rate']:.1%} | {s['fallbacks']['total']} "
+            f"({s['fallbacks']['runs_with_fallback']}) | {_fmt(p['p50'], '.2f')} / "
+            f"{_fmt(p['max'], '.2f')} | {faults} |")
+    r = report["task_time_ratio_hybrid_baseline"]
+    if r:
+        q = r["ratio"]
+        lines += ["", "Task time hybrid / baseline, runs where both completed: "
+                  f"{r['both_completed']} of {r['runs_compared']}; hybrid faster in "
+                  f"{_fmt(r['hybrid_faster_fraction'], '.1%')}; ratio min / p5 / median / p95 "
+                  f"/ max {_fmt(q['min'])} / {_fmt(q['p5'])} / {_fmt(q['p50'])} / "
+                  f"{_fmt(q['p95'])} / {_fmt(q['max'])}; only the hybrid completed "
+                  f"{r['only_hybrid_completed']}, only the baseline "
+                  f"{r['only_baseline_completed']}."]
+    return "\n".join(lines) + "\n"
+
+
+def _figures(out: Path, records: list[dict], report: dict) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = []
+    by: dict[str, list[dict]] = {}
+    for r in records:
+        by.setdefault(r["controller"], []).append(r)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for c, rs in by.items():
+        ax.hist([r["min_distance_m"] for r in rs], bins=30, histtype="step", label=c)
+    ax.axvline(0.0, color="k", lw=0.8)
+    ax.set_xlabel("minimum true robot-human distance over the run (m)")
+    ax.set_ylabel("runs")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "min_distance.png", dpi=120)
+    plt.close(fig)
+    names.append("min_distance.png")
+    r = report["task_time_ratio_hybrid_baseline"]
+    if r and r["per_run"]:
+        fig, ax = plt.subplots(figsize=(7, 4))
+        ax.hist(list(r["per_run"].values()), bins=30)
+        ax.axvline(1.0, color="k", lw=0.8)
+        ax.set_xlabel("task time hybrid / baseline (same scenario)")
+        ax.set_ylabel("runs")
+        fig.tight_layout()
+        fig.savefig(out / "task_time_ratio.png", dpi=120)
+        plt.close(fig)
+        names.append("task_time_ratio.png")
+    fig, ax = plt.subplots(figsize=(7, 4))
+    labels = list(by)
+    ax.boxplot([[r["step_time_ms"]["p99"] for r in by[c]] for c in labels])
+    ax.set_xticks(range(1, len(labels) + 1), labels)
+    ax.set_ylabel("per-run step time p99 (ms)")
+    fig.tight_layout()
+    fig.savefig(out / "step_time_p99.png", dpi=120)
+    plt.close(fig)
+    names.append("step_time_p99.png")
+    return names
+
+
+def write_report(out: Path) -> dict:
+    """Aggregate the records in ``out`` and write report.json, report.md and figures.
+
+    Returns the report, with its markdown under ``"markdown"`` (not in report.json).
+    """
+    from toolbox.errors import ModelError
+
+    out = Path(out)
+    records = read_records(out)
+    if not records:
+        raise ModelError(f"{out}/records holds no readable record: nothing to report")
+    settings_path = out / "sweep.json"
+    settings = json.loads(settings_path.read_text()) if settings_path.exists() else None
+    report = aggregate(records, settings)
+    report["figures"] = _figures(out, records, report)
+    (out / "report.json").write_text(json.dumps(report, indent=2))
+    md = markdown(report)
+    (out / "report.md").write_text(md)
+    return {**report, "markdown": md}
