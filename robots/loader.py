@@ -221,6 +221,10 @@ def _limits(
             raise RobotModelError(f"{what} must be a number, {len(names)} numbers (one per "
                                   f"actuated joint {list(names)}) or a {{joint: value}} mapping")
         user_map = dict(zip(names, values.tolist(), strict=True))
+    bad = {k: v for k, v in user_map.items() if not (np.isfinite(v) and v > 0)}
+    if bad:
+        raise RobotModelError(f"{what} given for joints {sorted(bad)} must be finite and > 0 "
+                              f"({unit}), got {bad}")
     out, origin, missing = np.empty(len(names)), {}, []
     for k, name in enumerate(names):
         for src, table in (("user", user_map), ("urdf", from_file), ("default", default)):
@@ -251,10 +255,17 @@ def _user_capsules(model: pin.Model, capsules: Sequence) -> tuple[LinkCapsule, .
             continue
         try:
             link, p0, p1, radius = cap
+            p0, p1 = (np.asarray(p, dtype=float).reshape(3) for p in (p0, p1))
+            radius = float(radius)
         except (TypeError, ValueError) as err:
             raise RobotModelError(
-                f"capsule {cap!r}: give a LinkCapsule or a tuple (link, p0, p1, radius)"
+                f"capsule {cap!r}: give a LinkCapsule or a tuple (link, p0, p1, radius) with "
+                "p0, p1 three numbers each (m, link frame) and radius one number (m)"
             ) from err
+        if not (np.all(np.isfinite(p0)) and np.all(np.isfinite(p1)) and np.isfinite(radius)
+                and radius > 0):
+            raise RobotModelError(f"capsule on link {link!r}: end points must be finite and "
+                                  f"the radius > 0 m, got p0={p0}, p1={p1}, radius={radius}")
         out.append(LinkCapsule(frame_id(model, link), link, p0, p1, radius, "user"))
     return tuple(out)
 
@@ -336,6 +347,7 @@ def load_robot(
 
     file_v = {model.names[j]: float(model.velocityLimit[model.joints[j].idx_v])
               for j in selection.joint_ids}
+    _check_position_limits(model, selection, robot_name, path)
     v, v_origin = _limits("v_max", "rad/s", robot_name, selection, v_max, file_v, {})
     a, a_origin = _limits("a_max", "rad/s^2", robot_name, selection, a_max,
                           _urdf_accelerations(root), ACCELERATION_DEFAULTS.get(robot_name, {}))
@@ -351,6 +363,16 @@ def load_robot(
     return Robot(robot_name, model, selection, v_max=v, a_max=a, ee_frame=ee_frame,
                  capsules=fitted, named_configurations=named, source=path,
                  limit_sources={"v_max": v_origin, "a_max": a_origin})
+
+
+def _check_position_limits(model: pin.Model, selection: JointSelection, robot: str,
+                           path: Path) -> None:
+    lo, hi = actuated_limits(model, selection)
+    for name, a, b in zip(selection.names, lo, hi, strict=True):
+        if np.isnan(a) or np.isnan(b) or a > b:
+            raise RobotModelError(
+                f"joint {name!r} of robot {robot!r} has position limits lower = {a} > upper = "
+                f"{b}; fix <limit lower upper> in {path}")
 
 
 def _last_link(model: pin.Model) -> str:

@@ -120,6 +120,7 @@ class ControllerConfig:
     extra: dict = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
+        _check_types(self)
         positive = ("Ts", "w_q", "pair_cutoff", "v_task_scale", "a_task_scale", "dodge_scale",
                     "goal_tolerance", "rest_tolerance", "time_budget", "csf_range")
         for name in positive:
@@ -144,6 +145,19 @@ class ControllerConfig:
             if getattr(self, name) > 1:
                 raise ModelError(f"ControllerConfig.{name} is a fraction of the robot's limits "
                                  "and must be <= 1")
+        for name in ("dodge_step", "task_step", "j_max"):
+            if not getattr(self, name) > 0:
+                raise ModelError(f"ControllerConfig.{name} must be > 0, got "
+                                 f"{getattr(self, name)!r}")
+        if self.human_horizon is not None and not (np.isfinite(self.human_horizon)
+                                                   and self.human_horizon > 0):
+            raise ModelError("ControllerConfig.human_horizon must be None (N Ts) or a time "
+                             f"> 0 s, got {self.human_horizon!r}")
+        from toolbox.backends import BACKENDS
+
+        if self.backend not in BACKENDS:
+            raise ModelError(f"ControllerConfig.backend {self.backend!r} is unknown; use one "
+                             f"of {sorted(BACKENDS)}")
 
     @property
     def horizon_s(self) -> float:
@@ -158,6 +172,47 @@ class ControllerConfig:
             raise ModelError(f"unknown controller setting(s) {sorted(bad)}; known: "
                              f"{sorted(known)}")
         return replace(self, **changes)
+
+
+_BOOLS = ("csf_null_space", "stagewise_swept")
+_INTS = ("N", "max_pairs")
+_TEXT = ("backend", "baseline_objective")
+_OPTIONAL = ("human_horizon",)
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float, np.integer, np.floating)) and \
+        not isinstance(value, (bool, np.bool_))
+
+
+def _check_types(cfg) -> None:
+    """Every setting is a scalar of its kind: a weight or a bound given as a list, an array
+    or a string (a typo in ``--set``) is named, with the kind it needs."""
+    for f in fields(cfg):
+        name, value = f.name, getattr(cfg, f.name)
+        if name == "extra":
+            if not isinstance(value, dict):
+                raise ModelError("ControllerConfig.extra must be a dict")
+            continue
+        if name in _BOOLS:
+            if not isinstance(value, (bool, np.bool_)):
+                raise ModelError(f"ControllerConfig.{name} must be true or false, got "
+                                 f"{value!r}")
+        elif name in _TEXT:
+            if not isinstance(value, str):
+                raise ModelError(f"ControllerConfig.{name} must be a string, got {value!r}")
+        elif name in _INTS:
+            if not isinstance(value, (int, np.integer)) or isinstance(value, (bool, np.bool_)):
+                raise ModelError(f"ControllerConfig.{name} must be a positive integer, got "
+                                 f"{value!r}")
+        elif value is None and name in _OPTIONAL:
+            continue
+        elif not _is_number(value):
+            shape = f" of shape {np.shape(value)}" if np.ndim(value) else ""
+            raise ModelError(f"ControllerConfig.{name} must be one number (the same for every "
+                             f"joint), got {type(value).__name__}{shape}: {value!r}")
+        elif np.isnan(value):
+            raise ModelError(f"ControllerConfig.{name} is NaN; give a number")
 
 
 @dataclass(frozen=True)
@@ -187,6 +242,17 @@ class ISOConfig:
     C: float = 0.0
     Z_d: float = 0.02
     Z_r: float = 0.01
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not _is_number(value) or not np.isfinite(value):
+                raise ModelError(f"ISOConfig.{f.name} must be a finite number, got {value!r}")
+            if f.name == "a_stop" and not value > 0:
+                raise ModelError(f"ISOConfig.a_stop is a braking deceleration and must be > 0 "
+                                 f"m/s^2, got {value!r}")
+            if value < 0:
+                raise ModelError(f"ISOConfig.{f.name} must be >= 0, got {value!r}")
 
     def protective_distance(self, v_r: float) -> float:
         """S_p for robot speed ``v_r`` towards the human, m."""

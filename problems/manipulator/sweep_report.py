@@ -174,11 +174,14 @@ def write_report(out: Path) -> dict:
     from toolbox.errors import ModelError
 
     out = Path(out)
-    records = read_records(out)
-    if not records:
-        raise ModelError(f"{out}/records holds no readable record: nothing to report")
     settings_path = out / "sweep.json"
     settings = json.loads(settings_path.read_text()) if settings_path.exists() else None
+    records = read_records(out)
+    if settings:        # a sweep resumed with fewer --runs reports only those runs
+        records = [r for r in records if r["run"] < settings["runs"]
+                   and r["controller"] in settings["controllers"]]
+    if not records:
+        raise ModelError(f"{out}/records holds no readable record: nothing to report")
     report = aggregate(records, settings)
     report["figures"] = _figures(out, records, report)
     (out / "report.json").write_text(json.dumps(report, indent=2))

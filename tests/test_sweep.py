@@ -1,0 +1,160 @@
+"""Monte Carlo sweeps on dask: 200 runs without contact, kill and resume, the report."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from problems.manipulator.sweep import read_records, record_name, sweep_command, sweep_task
+from problems.manipulator.sweep_report import aggregate
+
+ROOT = Path(__file__).resolve().parents[1]
+# the reduced horizon of the random scenarios: 12 s scripts, episodes that open 0.5 s before
+# the first reach into the workspace and last 2.5 s (the reach, the hold, the retreat)
+SHORT = ["--episode", "reach", "--duration", "12", "--t-max", "2.5"]
+SHORT_SETTINGS = {"seed": 0, "duration": 12.0, "episode": "reach", "faults": {}, "Ts": 0.05,
+                  "robots": ["yumi_left"], "cfg": {}, "t_max": 2.5}
+
+
+def _records(out: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in (out / "records").glob("*.json")}
+
+
+def test_the_short_episodes_are_dangerous_without_avoidance():
+    """The nominal trajectory touches the person in some of them: the 200-run test below
+    is not vacuous."""
+    recs = [sweep_task(SHORT_SETTINGS, i, ["nominal"])[0] for i in range(6)]
+    assert sum(r["contacts"] > 0 for r in recs) >= 2
+    assert all(r["time_below_sp_s"] > 0 for r in recs)
+
+
+def test_200_run_sweep_has_no_contact_for_the_hybrid(tmp_path):
+    out = tmp_path / "sweep"
+    code = sweep_command(["manipulator", "--runs", "200", "--controllers", "hybrid",
+                          "--seed", "0", "--out", str(out), "--workers", "2", "--quiet",
+                          *SHORT])
+    assert code == 0
+    recs = read_records(out)
+    assert sorted(r["run"] for r in recs) == list(range(200))
+    for r in recs:
+        assert r["controller"] == "hybrid" and r["seed"] == r["run"]
+        assert r["steps"] == 50 and r["scenario_params"]["episode"] == "reach"
+        assert r["scenario_params"]["seed"] == r["run"]
+        for key in ("task_time_s", "completed", "mode_fraction", "min_distance_m",
+                    "contacts", "time_below_sp_s", "solve_time_ms", "step_time_ms",
+                    "fallbacks", "backend", "robot", "scenario", "faults"):
+            assert key in r, key
+    assert sum(r["contacts"] for r in recs) == 0
+    assert min(r["min_distance_m"] for r in recs) > 0.0
+    report = json.loads((out / "report.json").read_text())
+    assert report["controllers"]["hybrid"]["runs"] == 200
+    assert report["controllers"]["hybrid"]["runs_with_contact"] == 0
+    for fig in ("min_distance.png", "step_time_p99.png"):
+        assert (out / fig).stat().st_size > 0
+    assert "| hybrid | 200 | 0 (0) |" in (out / "report.md").read_text()
+
+
+def _deterministic(data: bytes) -> dict:
+    rec = json.loads(data)
+    for timing in ("solve_time_ms", "step_time_ms"):
+        rec.pop(timing)
+    return rec
+
+
+def test_killed_sweep_resumes_without_losing_or_redoing_runs(tmp_path, capsys):
+    out = tmp_path / "sweep"
+    runs, ctrls = 14, ["hybrid", "baseline"]
+    args = ["manipulator", "--runs", str(runs), "--controllers", ",".join(ctrls),
+            "--seed", "5", "--out", str(out), "--workers", "2", "--quiet",
+            "--episode", "reach", "--duration", "12", "--t-max", "1.5"]
+    env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH",
+                                                                            "")}
+    proc = subprocess.Popen([sys.executable, "-m", "problems.manipulator.sweep", *args],
+                            cwd=ROOT, env=env, start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 240
+        while len(list((out / "records").glob("*.json"))) < 4:
+            assert proc.poll() is None, "the sweep ended before it could be killed"
+            assert time.monotonic() < deadline, "no records after 240 s"
+            time.sleep(0.05)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)       # the sweep and its dask workers
+        proc.wait()
+    before = _records(out)
+    assert 4 <= len(before) < runs * len(ctrls)
+    # a record torn by some other writer is redone, not trusted
+    torn = sorted(before)[0]
+    (out / "records" / torn).write_text('{"run": 0, "contac')
+    torn_before = before.pop(torn)
+    mtimes = {n: (out / "records" / n).stat().st_mtime_ns for n in before}
+
+    assert sweep_command(args) == 0
+    after = _records(out)
+    expected = {record_name(i, c) for i in range(runs) for c in ctrls}
+    assert set(after) == expected                              # none lost
+    for name, data in before.items():                          # none redone
+        assert after[name] == data
+        assert (out / "records" / name).stat().st_mtime_ns == mtimes[name]
+    assert _deterministic(after[torn]) == _deterministic(torn_before)
+    recs = read_records(out)
+    assert len(recs) == len({(r["run"], r["controller"]) for r in recs}) == runs * len(ctrls)
+    for r in recs:
+        assert record_name(r["run"], r["controller"]) in expected
+    assert not list((out / "records").glob(".*.tmp"))
+    # a third start has nothing left to do; other settings in the same folder are refused
+    assert sweep_command(args) == 0
+    assert _records(out) == after
+    capsys.readouterr()
+    assert sweep_command([*args[:-1], "2.0"]) == 2
+    assert "t_max differ" in capsys.readouterr().err
+    assert _records(out) == after
+
+
+def test_report_ratio_and_fraction_faster():
+    def rec(run, ctrl, t, done=True):
+        return {"run": run, "controller": ctrl, "completed": done, "task_time_s": t,
+                "contacts": 0, "min_distance_m": 0.2, "time_below_sp_s": 0.0, "fallbacks": 0,
+                "step_time_ms": {"p99": 1.0}, "faults": {}}
+    recs = [rec(0, "hybrid", 9.0), rec(0, "baseline", 10.0),
+            rec(1, "hybrid", 12.0), rec(1, "baseline", 10.0),
+            rec(2, "hybrid", 8.0), rec(2, "baseline", 10.0),
+            rec(3, "hybrid", 8.0), rec(3, "baseline", None, done=False)]
+    r = aggregate(recs)["task_time_ratio_hybrid_baseline"]
+    assert r["both_completed"] == 3 and r["only_hybrid_completed"] == 1
+    assert r["hybrid_faster_fraction"] == pytest.approx(2 / 3)
+    assert r["ratio"]["p50"] == pytest.approx(0.9)
+    assert r["per_run"] == {"0": 0.9, "1": 1.2, "2": 0.8}
+
+
+@pytest.mark.parametrize("extra, match", [
+    (["--runs", "0"], "--runs must be >= 1"),
+    (["--runs", "2", "--controllers", "hybrid,mpc"], r"unknown controller\(s\) \['mpc'\]"),
+    (["--runs", "2", "--fault", "gremlins=1"], "unknown fault 'gremlins'"),
+    (["--runs", "2", "--fault", "solver_failure=often"], "needs a number, got 'often'"),
+    (["--runs", "2", "--fault", "measurement_nan=2"], r"fraction of the steps .* \[0, 1\]"),
+    (["--runs", "2", "--fault", "speed=0"], "playback factor"),
+    (["--runs", "2", "--robot", "yumi_right"], "no robot named 'yumi_right'"),
+    (["--runs", "2", "--set", "w_q=[1, 2]"], "w_q must be one number"),
+    (["--runs", "2", "--workers", "0"], "--workers must be >= 1"),
+    (["--report-only", "--runs", "1"], "no records folder"),
+])
+def test_bad_sweep_options_are_clear_errors(tmp_path, capsys, extra, match):
+    import re
+
+    code = sweep_command(["manipulator", "--out", str(tmp_path / "s"), *extra])
+    assert code == 2
+    assert re.search(match, capsys.readouterr().err)
+
+
+def test_the_sweep_command_is_registered_as_an_entry_point():
+    import tomllib
+
+    meta = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    target = meta["project"]["entry-points"]["hmpc.commands"]["sweep"]
+    assert target == "problems.manipulator.sweep:sweep_command"
