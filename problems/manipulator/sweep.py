@@ -16,6 +16,9 @@ same DIR, a sweep skips every record that exists and parses and computes only th
 an interrupted sweep loses at most the runs in flight.  ``DIR/sweep.json`` holds the
 settings; resuming with different settings (other than ``--runs``) is refused.
 
+The scenario lasts at least the run (``--duration`` is raised to ``--t-max``, times the
+speed factor): beyond its duration a script is not checked against its bounds.
+
 Episodes: ``full`` runs the scenario from t = 0; ``reach`` starts it ``LEAD_S`` before the
 person's first reach into the workspace, so a short ``--t-max`` (3 s) still holds the
 dangerous part (the reduced horizon of the test suite).
@@ -50,7 +53,7 @@ from .controllers import CONTROLLERS
 __all__ = ["SETTINGS_VERSION", "sweep", "sweep_command", "sweep_task", "scenario_for_run",
            "read_records", "record_name"]
 
-SETTINGS_VERSION = 1
+SETTINGS_VERSION = 2
 LEAD_S = 0.5            # a reach episode starts this long before the first reach, s
 _FAULT_RATES = ("solver_failure", "solver_timeout", "measurement_nan", "measurement_missing")
 
@@ -74,12 +77,23 @@ def scenario_for_run(settings: dict, run: int):
     from robots.human.warp import warp
 
     seed = settings["seed"] + run
-    base = random_scenario(seed, duration=settings["duration"])
-    reach = _first_reach(base.spec)
-    start = 0.0
-    if settings["episode"] == "reach" and reach is not None:
-        start = max(0.0, reach[0] - LEAD_S)
     speed = float(settings["faults"].get("speed", 1.0))
+    # the script is validated against its bounds up to its duration only: make it last
+    # the whole run (the person keeps visiting), and generate again if the episode start
+    # pushes the end further (a longer script may need stretching, which moves the start)
+    duration = max(settings["duration"], speed * settings["t_max"])
+    for _ in range(5):
+        base = random_scenario(seed, duration=duration)
+        reach = _first_reach(base.spec)
+        start = 0.0
+        if settings["episode"] == "reach" and reach is not None:
+            start = max(0.0, reach[0] - LEAD_S)
+        if start + speed * settings["t_max"] <= base.duration + 1e-9:
+            break
+        duration = start + speed * settings["t_max"] + 1.0
+    else:
+        raise ModelError(f"run {run}: no scenario of seed {seed} lasts the episode; give a "
+                         "longer --duration")
     occlusion = None
     if settings["faults"].get("occlusion") and reach is not None:
         t0 = max(0.0, (reach[0] - start) / speed)
