@@ -158,3 +158,16 @@ def test_the_sweep_command_is_registered_as_an_entry_point():
     meta = tomllib.loads((ROOT / "pyproject.toml").read_text())
     target = meta["project"]["entry-points"]["hmpc.commands"]["sweep"]
     assert target == "problems.manipulator.sweep:sweep_command"
+
+
+def test_sweep_on_an_existing_scheduler(tmp_path):
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=1, processes=False, dashboard_address=":0") as cluster:
+        code = sweep_command(["manipulator", "--runs", "2", "--controllers", "baseline,ssm",
+                              "--scheduler", cluster.scheduler_address, "--out",
+                              str(tmp_path / "s"), "--quiet", "--episode", "reach",
+                              "--duration", "12", "--t-max", "0.5"])
+    assert code == 0
+    assert sorted(_records(tmp_path / "s")) == [record_name(i, c) for i in range(2)
+                                                for c in ("baseline", "ssm")]
