@@ -122,11 +122,6 @@ class FaultSpec:
                                  f">= 0 and length > 0, got {self.occlusion!r}")
             object.__setattr__(self, "occlusion", (float(occ[0]), float(occ[1])))
 
-    @property
-    def any(self) -> bool:
-        """True when some fault is injected."""
-        return self != FaultSpec(seed=self.seed, max_hold_s=self.max_hold_s)
-
     def to_dict(self) -> dict:
         """JSON-ready fields."""
         d = asdict(self)
