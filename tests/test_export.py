@@ -328,13 +328,12 @@ def test_manipulator_fallback_from_c_equals_python(manipulator_export):
 def test_manipulator_closed_loop_on_c_library(manipulator_export):
     """The paper scenario on the loaded C libraries (MIQPs, rows, q_ev, fallbacks):
     same task time, modes and path."""
-    from problems.manipulator.exported import CHybridController, register
+    from problems.manipulator.exported import CHybridController
     from problems.manipulator.run import run
 
     robot, scenario, _, out, _ = manipulator_export
-    register()
     m_py, log_py = run(robot, scenario, "hybrid")
-    m_c, log_c = run(robot, scenario, CHybridController.name,
+    m_c, log_c = run(robot, scenario, CHybridController,
                      controller_options={"export_dir": out})
     assert m_py["completed"] and m_c["completed"]
     assert m_c["task_time_s"] == m_py["task_time_s"]

@@ -49,7 +49,7 @@ from toolbox.geometry import CapsuleDistance
 from toolbox.problem_file import Option
 
 from .config import ControllerConfig
-from .controllers import CONTROLLERS, HybridController, one_step_avoidance
+from .controllers import HybridController, one_step_avoidance
 from .safety import PAD_H, SafetyRows, safety_rows
 from .safety_field import dodge_configuration
 from .symbolic import braking_function, dodge_function, evasive_qp_function
@@ -194,20 +194,13 @@ class CHybridController(HybridController):
         return self.fallback_lib.manipulator_brake(qd)
 
 
-def register() -> None:
-    """Make ``run(..., controller="hybrid_c", controller_options={"export_dir": ...})``
-    available (adds :class:`CHybridController` to ``CONTROLLERS``)."""
-    CONTROLLERS.setdefault(CHybridController.name, CHybridController)
-
-
 def record_run(robot, scenario, cfg: ControllerConfig | None = None,
                t_max: float = 12.0) -> tuple[Recording, dict]:
     """Inputs of every step of a Python closed loop (``t_max`` s of ``scenario``)."""
     from .run import run
 
-    register()
     rec = Recording()
-    metrics, _ = run(robot, scenario, CHybridController.name, cfg, t_max=t_max,
+    metrics, _ = run(robot, scenario, CHybridController, cfg, t_max=t_max,
                      controller_options={"record": rec})
     return rec, metrics
 
@@ -402,10 +395,9 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     robot, scenario = load_robot("yumi_left"), load_scenario(args.scenario)
     export_manipulator(args.out, robot)
-    register()
     result = {}
     for label, name, opts in (("python", "hybrid", {}),
-                              ("c", CHybridController.name, {"export_dir": args.out})):
+                              ("c", CHybridController, {"export_dir": args.out})):
         m, _ = run(robot, scenario, name, t_max=args.t_max, controller_options=opts)
         result[label] = {k: m[k] for k in ("completed", "task_time_s", "steps", "contacts",
                                            "fallbacks", "mode_fraction", "solve_time_ms")}

@@ -37,6 +37,7 @@ class RunLog:
     fallback: list = field(default_factory=list)
     status: list = field(default_factory=list)
     phase: list = field(default_factory=list)
+    faults: list = field(default_factory=list)   # per step: names of faults (faults.py)
 
 
 @dataclass(frozen=True)
@@ -85,14 +86,36 @@ def robot_speed(robot, q, qd) -> float:
     return float(np.max(np.linalg.norm(np.concatenate([g.J0, g.J1]) @ qd, axis=-1)))
 
 
-def run(robot, scenario, controller: str = "hybrid", cfg: ControllerConfig | None = None,
+def controller_class(controller) -> type:
+    """The controller class for a name of :data:`CONTROLLERS`, or ``controller`` itself
+    when it is already a controller class (e.g. one of your own)."""
+    from toolbox.errors import ModelError
+
+    if isinstance(controller, str):
+        if controller not in CONTROLLERS:
+            raise ModelError(f"unknown controller {controller!r}; use one of "
+                             f"{sorted(CONTROLLERS)} or pass a controller class")
+        return CONTROLLERS[controller]
+    if isinstance(controller, type) and callable(getattr(controller, "command", None)):
+        return controller
+    raise ModelError(f"controller must be a name of {sorted(CONTROLLERS)} or a class with "
+                     f"a command(t, q, qd, target, human) method, got {controller!r}")
+
+
+def run(robot, scenario, controller: str | type = "hybrid", cfg: ControllerConfig | None = None,
         iso: ISOConfig | None = None, t_max: float = 90.0, progress: bool = False,
         controller_options: dict | None = None,
-        on_step: Callable[[StepData], None] | None = None) -> tuple[dict, RunLog]:
+        on_step: Callable[[StepData], None] | None = None,
+        faults=None) -> tuple[dict, RunLog]:
     """Run one controller until the task is done or ``t_max`` (s) passes.
 
     ``on_step``, if given, is called after every control step with its
     :class:`StepData` (e.g. a live view); it runs outside the timed part of the step.
+    ``faults``, a :class:`~problems.manipulator.faults.FaultSpec`, injects faults and puts
+    the controller behind the guard that never lets the loop raise (None: neither).
+
+    ``controller`` is a name of :data:`CONTROLLERS` or a controller class (constructed
+    as ``cls(robot, cfg, **controller_options)``).
 
     Returns
     -------
@@ -103,11 +126,8 @@ def run(robot, scenario, controller: str = "hybrid", cfg: ControllerConfig | Non
     """
     cfg = cfg or ControllerConfig()
     iso = iso or ISOConfig()
-    if controller not in CONTROLLERS:
-        from toolbox.errors import ModelError
-
-        raise ModelError(f"unknown controller {controller!r}; use one of {sorted(CONTROLLERS)}")
-    ctrl = CONTROLLERS[controller](robot, cfg, **(controller_options or {}))
+    ctrl = controller_class(controller)(robot, cfg, **(controller_options or {}))
+    controller = ctrl.name
     task = PickAndPlace.from_robot(robot, cfg.goal_tolerance, cfg.rest_tolerance)
     q = task_configurations(robot)["pick"].copy()
     qd = np.zeros(robot.n)
@@ -117,6 +137,13 @@ def run(robot, scenario, controller: str = "hybrid", cfg: ControllerConfig | Non
     log.qd.append(qd.copy())
     steps = int(round(t_max / Ts))
     _warm_up(ctrl, q, qd, task.target, scenario.state(0.0))
+    if faults is not None:
+        from robots.human.warp import warp
+
+        from .faults import guard
+
+        scenario = warp(scenario, speed=faults.speed)
+        ctrl = guard(ctrl, faults, steps)
     for k in range(steps):
         t = k * Ts
         human = scenario.state(t)
@@ -127,6 +154,7 @@ def run(robot, scenario, controller: str = "hybrid", cfg: ControllerConfig | Non
         dist = true_distance(robot, q, qd, u, scenario.state, t, Ts, human)
         v_r = robot_speed(robot, q, qd)
         _record(log, t, u, cmd, dist, iso.protective_distance(v_r), step_ms, task.phase)
+        log.faults.append(list(getattr(ctrl, "step_faults", ())))
         if on_step is not None:
             on_step(StepData(k, t, q, qd, u, cmd.mode, human, dist, task.phase,
                              cmd.fallback, cmd.info))
@@ -198,9 +226,17 @@ def metrics(log: RunLog, task: PickAndPlace, ctrl, robot, scenario,
         "solve_time_ms": _stats(solve),
         "step_time_ms": _stats(log.step_ms, (50, 99, 100)),
         "fallbacks": int(np.sum(log.fallback)),
+        "faults": _fault_counts(log.faults),
+        "human_speed_ratio_max": getattr(ctrl, "max_speed_ratio", None),
         "Ts": cfg.Ts,
         "N": cfg.N,
     }
+
+
+def _fault_counts(step_faults) -> dict:
+    from .faults import fault_counts
+
+    return fault_counts(step_faults)
 
 
 def save(out: Path, metrics_: dict, log: RunLog) -> None:
@@ -213,4 +249,5 @@ def save(out: Path, metrics_: dict, log: RunLog) -> None:
              distances=np.asarray(log.distance), swept_distances=np.asarray(log.swept_distance),
              s_p=np.asarray(log.s_p), solve_ms=np.asarray(log.solve_ms),
              step_ms=np.asarray(log.step_ms), fallback=np.asarray(log.fallback),
-             phase=np.asarray(log.phase))
+             phase=np.asarray(log.phase),
+             faults=np.asarray([";".join(f) for f in log.faults]))
