@@ -49,6 +49,15 @@ NOT_RUN = {
     "hmpc run manipulator --robot panda --scenario path/to/my_scenario.json":
         "path/to/my_scenario.json stands for the reader's file; docs/manipulator.md runs "
         "a scenario file it writes",
+    "hmpc sweep manipulator --runs 200 --controllers hybrid,baseline --seed 1000":
+        "200 full runs of 60 s (about half an hour on 2 cores); tests/test_sweep.py runs a "
+        "200-run sweep of short episodes and docs/safety.md a 2-run one",
+    "hmpc sweep manipulator --runs 1000": "1000 full runs (hours on 2 cores)",
+    "hmpc sweep manipulator ...": "elides the options of the sweep above it",
+    "hmpc sweep manipulator --runs 100": "100 runs (minutes); the 2-run sweep of "
+                                         "docs/safety.md runs the same code",
+    "for f in 1 1.5 2 3; do": "a shell loop over four 100-run sweeps (minutes each)",
+    "done": "the end of that shell loop",
     "hmpc run manipulator --robot my_arm.urdf --actuated j1,j2,j3":
         "my_arm.urdf and j1,j2,j3 stand for the reader's robot; docs/manipulator.md runs "
         "the same options on a URDF it writes",
@@ -84,7 +93,7 @@ def blocks(path: Path) -> list[Block]:
 def commands(code: str) -> list[str]:
     """The commands of a bash block: one per line, split at ``&&``, comments removed."""
     out = []
-    for line in code.splitlines():
+    for line in re.sub(r"\\\n\s*", " ", code).splitlines():   # join continued lines
         line = re.sub(r"\s+#.*$", "", line).strip()
         if line and not line.startswith("#"):
             out += [part.strip() for part in line.split("&&")]
