@@ -3,7 +3,8 @@
 * ``backend`` — parametrised over every registered backend; a backend that is not
   installed (or whose licence refuses to solve) is skipped with the reason;
 * the ``gurobi`` marker — tests that need gurobipy and a working licence;
-* the pytest header lists which backends run and why the others do not.
+* the pytest header lists which backends run and why the others do not;
+* ``yumi`` and ``paper`` — the default robot and the paper's scenario, per module.
 """
 
 from __future__ import annotations
@@ -53,3 +54,19 @@ def backend(request: pytest.FixtureRequest) -> str:
     if reason is not None:
         pytest.skip(reason)
     return request.param
+
+
+@pytest.fixture(scope="module")
+def yumi():
+    """YuMi's left arm, the paper's robot."""
+    from robots import load_robot
+
+    return load_robot("yumi_left")
+
+
+@pytest.fixture(scope="module")
+def paper():
+    """The paper scenario."""
+    from robots.human import load_scenario
+
+    return load_scenario("paper")

@@ -6,22 +6,10 @@ import pytest
 from problems.manipulator import ControllerConfig, run
 from problems.manipulator.controllers import NominalController
 from problems.manipulator.faults import FaultGuard, FaultSpec, hold
-from robots import load_robot
-from robots.human import load_scenario
 from robots.human.warp import warp
 from toolbox.errors import ModelError, ScenarioError
 
 T_MAX = 6.0     # the first visit of the paper scenario: a hand in the workspace from 1.5 s
-
-
-@pytest.fixture(scope="module")
-def yumi():
-    return load_robot("yumi_left")
-
-
-@pytest.fixture(scope="module")
-def paper():
-    return load_scenario("paper")
 
 
 def _steps_with(log, name):

@@ -11,16 +11,6 @@ from robots import load_robot
 from robots.human import load_scenario
 
 
-@pytest.fixture(scope="module")
-def yumi():
-    return load_robot("yumi_left")
-
-
-@pytest.fixture(scope="module")
-def paper():
-    return load_scenario("paper")
-
-
 def test_big_m_rows_of_d2_f_come_from_the_layer(yumi):
     cfg = ControllerConfig()
     system = manipulator_system(yumi.q_lower, yumi.q_upper, yumi.v_max, yumi.a_max, cfg)

@@ -21,24 +21,12 @@ from problems.manipulator import ControllerConfig, run
 from problems.manipulator.replay import build_replay, load_run, write_replay
 from problems.manipulator.run import save
 from problems.manipulator.scene import MODE_COLORS, RunScene, setup_view, swept_geometry
-from robots import load_robot
-from robots.human import load_scenario
 from toolbox.errors import ModelError
 from toolbox.geometry import fast_pairwise_capsule_distance
 from toolbox.viz import BrowserNotFoundError, find_chromium, open_page, static_visualizer
 from toolbox.viz.static_page import page_commands, write_page
 
 T_MAX = 3.5  # s: the paper scenario's hand enters the workspace from about 1.5 s
-
-
-@pytest.fixture(scope="module")
-def yumi():
-    return load_robot("yumi_left")
-
-
-@pytest.fixture(scope="module")
-def paper():
-    return load_scenario("paper")
 
 
 @pytest.fixture(scope="module")
