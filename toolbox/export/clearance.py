@@ -31,9 +31,8 @@ import numpy as np
 from ..geometry.compiled import segment_distance_sx
 from . import clearance_templates as tpl
 from .errors import ExportError
+from .folder import META, load_built, unchanged_files
 from .generate import Generated, _fill
-
-META = "meta.json"
 
 
 @dataclass(frozen=True)
@@ -180,13 +179,8 @@ def generate_clearance(spec: ClearanceSpec, out_dir: str | Path, name: str, *,
     meta_path = out / META
     files = [f"{name}.h", f"{name}.c", f"{name}_kin.c", f"{name}_kin.h", f"{name}_check.c",
              "Makefile", "testvectors.txt", META]
-    if not force and meta_path.is_file():
-        try:
-            old = json.loads(meta_path.read_text())
-        except json.JSONDecodeError:
-            old = {}
-        if old.get("hash") == digest and all((out / f).is_file() for f in files):
-            return Generated(out, name, files, digest, False)
+    if not force and unchanged_files(out, digest, files) is not None:
+        return Generated(out, name, files, digest, False)
     out.mkdir(parents=True, exist_ok=True)
     fun = clearance_function(spec, f"{name}_kin")
     cg = ca.CodeGenerator(f"{name}_kin.c", {"with_header": True})
@@ -222,14 +216,8 @@ class ClearanceRowsLibrary:
 
     def __init__(self, out_dir: str | Path) -> None:
         out = Path(out_dir)
-        meta_path = out / META
-        if not meta_path.is_file():
-            raise ExportError(f"{out} has no meta.json; run generate_clearance first")
-        self.meta = meta = json.loads(meta_path.read_text())
-        lib = out / f"lib{meta['name']}.so"
-        if not lib.is_file():
-            raise ExportError(f"{lib} is missing; run toolbox.export.build({out!s})")
-        self._lib = ctypes.CDLL(str(lib.resolve()))
+        meta, self._lib = load_built(out, "generate_clearance")
+        self.meta = meta
         self._rows = getattr(self._lib, meta["name"])
         self._rows.argtypes = [_D, _D, _D, _D, _I]
         self._rows.restype = ctypes.c_int

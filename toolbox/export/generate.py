@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import shutil
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,8 +15,7 @@ from . import templates
 from .daqp_source import daqp_source, daqp_version
 from .describe import GENERATOR_VERSION, Description, describe
 from .errors import ExportError
-
-META = "meta.json"
+from .folder import META, replace_daqp, unchanged_files
 
 
 @dataclass(frozen=True)
@@ -130,21 +128,12 @@ def generate(mpc, out_dir: str | Path, name: str = "hmpc", *,
                       templates.MAKEFILE)).encode()
     digest = d.digest(extra)
     meta_path = out / META
-    if not force and meta_path.is_file():
-        try:
-            old = json.loads(meta_path.read_text())
-        except json.JSONDecodeError:
-            old = {}
-        if old.get("hash") == digest and all((out / f).is_file() for f in old.get("files", [])):
-            return Generated(out, name, old["files"], digest, False)
+    kept = None if force else unchanged_files(out, digest)
+    if kept is not None:
+        return Generated(out, name, kept, digest, False)
     src = daqp_source(daqp_source_path)
     out.mkdir(parents=True, exist_ok=True)
-    if (out / "daqp").exists():
-        shutil.rmtree(out / "daqp")
-    shutil.copytree(src / "include", out / "daqp" / "include")
-    shutil.copytree(src / "src", out / "daqp" / "src")
-    daqp_files = sorted(str(p.relative_to(out)) for p in (out / "daqp").rglob("*")
-                        if p.is_file())
+    daqp_files = replace_daqp(out, src)
     _write_data(d, out, name)
     values = _values(d, name, daqp_version(src))
     (out / f"{name}.h").write_text(_fill(templates.HEADER, values))

@@ -22,7 +22,6 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import json
-import shutil
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,9 +32,9 @@ import numpy as np
 from . import library_templates as tpl
 from .daqp_source import daqp_source
 from .errors import ExportError
+from .folder import META, load_built, replace_daqp, unchanged_files
 from .generate import Generated, _fill
 
-META = "meta.json"
 QP_OUTPUTS = ("H", "f", "A", "bupper", "blower")
 
 
@@ -253,24 +252,12 @@ def generate_library(functions: Sequence[CFunction], out_dir: str | Path, name: 
     vectors = _vectors(functions, test_cases or {})
     digest = _digest(functions, name, vectors)
     meta_path = out / META
-    if not force and meta_path.is_file():
-        try:
-            old = json.loads(meta_path.read_text())
-        except json.JSONDecodeError:
-            old = {}
-        if old.get("hash") == digest and all((out / f).is_file() for f in old.get("files", [])):
-            return Generated(out, name, old["files"], digest, False)
+    kept = None if force else unchanged_files(out, digest)
+    if kept is not None:
+        return Generated(out, name, kept, digest, False)
     has_qp = any(fn.qp_outputs is not None for fn in functions)
     out.mkdir(parents=True, exist_ok=True)
-    daqp_files: list[str] = []
-    if (out / "daqp").exists():
-        shutil.rmtree(out / "daqp")
-    if has_qp:
-        src = daqp_source(daqp_source_path)
-        shutil.copytree(src / "include", out / "daqp" / "include")
-        shutil.copytree(src / "src", out / "daqp" / "src")
-        daqp_files = sorted(str(p.relative_to(out)) for p in (out / "daqp").rglob("*")
-                            if p.is_file())
+    daqp_files = replace_daqp(out, daqp_source(daqp_source_path) if has_qp else None)
     gens = [_eval_function(fn) for fn in functions]
     cg = ca.CodeGenerator(f"{name}_gen.c", {"with_header": True})
     for g in gens:
@@ -356,16 +343,10 @@ class FunctionLibrary:
 
     def __init__(self, out_dir: str | Path) -> None:
         out = Path(out_dir)
-        meta_path = out / META
-        if not meta_path.is_file():
-            raise ExportError(f"{out} has no meta.json; run generate_library first")
-        self.meta = meta = json.loads(meta_path.read_text())
+        meta, self._lib = load_built(out, "generate_library")
         if meta.get("kind") != "function_library":
             raise ExportError(f"{out} is not a function library export")
-        path = out / f"lib{meta['name']}.so"
-        if not path.is_file():
-            raise ExportError(f"{path} is missing; run toolbox.export.build({out!s})")
-        self._lib = ctypes.CDLL(str(path.resolve()))
+        self.meta = meta
         self.functions = {info["name"]: _Bound(self._lib, info) for info in meta["functions"]}
 
     def __getattr__(self, name: str) -> Callable:

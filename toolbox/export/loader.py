@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import ctypes
-import json
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -11,6 +10,7 @@ import numpy as np
 
 from ..mpc import _per_stage
 from .errors import ExportError
+from .folder import load_built
 
 _D = ctypes.POINTER(ctypes.c_double)
 _I = ctypes.POINTER(ctypes.c_int)
@@ -28,15 +28,9 @@ class ExportedController:
 
     def __init__(self, out_dir: str | Path) -> None:
         out = Path(out_dir)
-        meta_path = out / "meta.json"
-        if not meta_path.is_file():
-            raise ExportError(f"{out} has no meta.json; run toolbox.export.generate")
-        self.meta = meta = json.loads(meta_path.read_text())
+        meta, self._lib = load_built(out, "toolbox.export.generate")
+        self.meta = meta
         self.name = meta["name"]
-        lib_path = out / f"lib{self.name}.so"
-        if not lib_path.is_file():
-            raise ExportError(f"{lib_path} is missing; run toolbox.export.build({out!s})")
-        self._lib = ctypes.CDLL(str(lib_path.resolve()))
         self._step = getattr(self._lib, f"{self.name}_step")
         self._step.argtypes = [_D, _D, _D, _I, _D]
         self._step.restype = ctypes.c_int
