@@ -31,16 +31,22 @@ def _states() -> np.ndarray:
     return np.random.default_rng(7).uniform(-10.0, 10.0, size=(STATES, 2))
 
 
-@pytest.fixture(scope="session")
-def exported(tmp_path_factory):
-    """Generate and build once per session: (mpc, folder, make output)."""
+def build_tools_or_skip():
+    """DAQP's source folder, or skip (with the reason) when gcc, make or the DAQP source
+    distribution is missing."""
     for tool in ("gcc", "make"):
         if shutil.which(tool) is None:
             pytest.skip(f"{tool} not found: the export test needs the system C compiler")
     try:
-        src = export.daqp_source()
+        return export.daqp_source()
     except export.ExportError as err:
         pytest.skip(f"DAQP source distribution unavailable: {err}")
+
+
+@pytest.fixture(scope="session")
+def exported(tmp_path_factory):
+    """Generate and build once per session: (mpc, folder, make output)."""
+    src = build_tools_or_skip()
     mpc = _mpc()
     out = tmp_path_factory.mktemp("export") / "bm"
     gen = export.generate(mpc, out, "bm", daqp_source_path=src, test_states=_states())
@@ -184,13 +190,7 @@ def manipulator_export():
     from robots.human import load_scenario
     from toolbox.export.daqp_source import cache_dir
 
-    for tool in ("gcc", "make"):
-        if shutil.which(tool) is None:
-            pytest.skip(f"{tool} not found: the export test needs the system C compiler")
-    try:
-        src = export.daqp_source()
-    except export.ExportError as err:
-        pytest.skip(f"DAQP source distribution unavailable: {err}")
+    src = build_tools_or_skip()
     robot = load_robot("yumi_left")
     scenario = load_scenario("paper")
     rec, metrics = record_run(robot, scenario, t_max=RECORD_S)
