@@ -198,3 +198,19 @@ def test_sweep_on_an_existing_scheduler(tmp_path):
     assert code == 0
     assert sorted(_records(tmp_path / "s")) == [record_name(i, c) for i in range(2)
                                                 for c in ("one_step", "ssm")]
+
+
+def test_quiet_sweep_prints_no_dask_chatter(tmp_path):
+    """``--quiet`` keeps the console to our own lines: dask's INFO lines (the scheduler,
+    nannies and connections starting and stopping) stay out of it."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH",
+                                                                            "")}
+    proc = subprocess.run([sys.executable, "-c",       # as `hmpc sweep` (toolbox.cli) runs
+                           "import sys; from toolbox.cli import main; "
+                           "sys.exit(main(sys.argv[1:]))", "sweep",
+                           "manipulator", "--runs", "1", "--controllers", "nominal",
+                           "--duration", "3", "--t-max", "0.5", "--workers", "1", "--quiet",
+                           "--out", str(tmp_path / "s")],
+                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert "distributed" not in proc.stderr and "INFO" not in proc.stderr, proc.stderr

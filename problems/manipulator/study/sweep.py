@@ -297,6 +297,9 @@ def sweep(settings: dict, out: Path, scheduler: str | None = None, workers: int 
     counts = {"total": total, "resumed": resumed, "done": 0, "failed": 0}
     if not todo:
         return counts
+    dask_log = logging.getLogger("distributed")
+    dask_level = dask_log.level
+    dask_log.setLevel(logging.WARNING)   # its INFO lines (start, stop) are not ours to show
     client, cluster = _client(scheduler, workers, host)
     t0 = time.perf_counter()
     try:
@@ -321,6 +324,7 @@ def sweep(settings: dict, out: Path, scheduler: str | None = None, workers: int 
         client.close()
         if cluster is not None:
             cluster.close()
+        dask_log.setLevel(dask_level)
     if progress:
         print(file=sys.stderr)
     return counts
