@@ -203,9 +203,10 @@ def manipulator_export():
     rec, metrics = record_run(robot, scenario, t_max=RECORD_S)
     # the key names the export's layout and test vectors (v2: dodge/ and fallback/
     # added; v3: the evasive QP's reference solved through the backend registry, its
-    # vectors differ from v2's in the last bits), so that branches with others do not
+    # vectors differ from v2's in the last bits; v4: generator 5, the step's tree
+    # option), so that branches with others do not
     # regenerate each other's cached folder
-    out = cache_dir() / "tests" / "manipulator-export-v3"
+    out = cache_dir() / "tests" / "manipulator-export-v4"
     out.mkdir(parents=True, exist_ok=True)
     with open(out.parent / "manipulator-export.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)

@@ -67,6 +67,12 @@ def _problem_parser(command: str, spec: str, module) -> argparse.ArgumentParser:
                                  "cached in ~/.cache/hmpc)")
         parser.add_argument("--no-build", action="store_true",
                             help="only write the sources (no make, no make check)")
+        from .export.generate import DEFAULT_TREE, TREES
+
+        parser.add_argument("--tree", default=DEFAULT_TREE, choices=TREES,
+                            help="branch and bound of the exported step: hmpc, the "
+                                 "toolbox's stage-wise tree over DAQP's QPs (backend "
+                                 "cbnb's); daqp, DAQP's own (default %(default)s)")
     return parser
 
 
@@ -200,12 +206,12 @@ def cmd_export(module, args, opts) -> int:
         # rows and recovery step too) does it itself
         values = {name: getattr(args, name) for name in opts}
         print(module.export(args.out, name=args.name, daqp_source=args.daqp_source,
-                            build=not args.no_build, **values))
+                            build=not args.no_build, tree=args.tree, **values))
         return 0
     problem, mpc = _build(module, args, opts)
     name = args.name or problem.name
     gen = export.generate(mpc, args.out, name, daqp_source_path=args.daqp_source,
-                          params=problem.params_at(0))
+                          params=problem.params_at(0), tree=args.tree)
     print(f"{'wrote' if gen.regenerated else 'unchanged (same hash)'}: {gen.out_dir} "
           f"({len(gen.files)} files, hash {gen.digest[:12]})")
     if not args.no_build:

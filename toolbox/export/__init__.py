@@ -2,8 +2,9 @@
 build -> load).
 
 * :func:`generate` writes the sources: the MIQP data through CasADi's code generation,
-  DAQP 0.11's branch and bound (its C sources copied from the PyPI sdist), a Makefile,
-  a check program and test vectors from the Python controller;
+  a branch and bound (``tree=``: the toolbox's stage-wise tree of backend ``cbnb``, or
+  DAQP 0.11's own) over DAQP's QPs (its C sources copied from the PyPI sdist), a
+  Makefile, a check program and test vectors from the Python controller;
 * :func:`build` runs ``make`` with the system gcc (static and shared library, check);
 * :func:`load` wraps the shared library with the controller's call, and
   :class:`ExportedMPC` gives it the interface of ``HybridMPC.step`` for closed loops;
@@ -22,11 +23,12 @@ from .clearance import ClearanceRowsLibrary, ClearanceSpec, generate_clearance, 
 from .daqp_source import daqp_source
 from .describe import Description, describe
 from .errors import ExportError
-from .generate import Generated, default_test_states, generate
+from .generate import DEFAULT_TREE, TREES, Generated, default_test_states, generate
 from .library import CFunction, FunctionLibrary, generate_library, load_library
 from .loader import ExportedController, ExportedMPC, load
 
-__all__ = ["CFunction", "ClearanceRowsLibrary", "ClearanceSpec", "Description",
+__all__ = ["DEFAULT_TREE", "TREES", "CFunction", "ClearanceRowsLibrary", "ClearanceSpec",
+           "Description",
            "ExportError", "ExportedController", "ExportedMPC", "FunctionLibrary",
            "Generated", "build", "daqp_source", "default_test_states", "describe",
            "generate", "generate_clearance", "generate_library", "load", "load_clearance",

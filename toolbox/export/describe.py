@@ -24,7 +24,7 @@ from .errors import ExportError
 from .regularise import CONTINUOUS_EPS, regularised_cost
 
 #: Bumped when the generated code changes (part of the regeneration hash).
-GENERATOR_VERSION = "4"
+GENERATOR_VERSION = "5"
 
 
 @dataclass
@@ -55,6 +55,7 @@ class Description:
     n_stage_params: int = 0
     previous_index: list[int] = field(default_factory=list)   # positions in w
     options: dict = field(default_factory=dict)
+    binary_stage: np.ndarray = field(default_factory=lambda: np.zeros(0, int))  # of binary
 
     def digest(self, extra: bytes = b"") -> str:
         """Hash of the controller: the function's serialisation, the layout and options."""
@@ -164,5 +165,6 @@ def describe(mpc, params: Mapping | None = None) -> Description:
         mode_names=list(qp.binary_names), layout=layout, n_stage_params=mpc.stage.np_,
         previous_index=[int(v0[i]) for i, _, use in mpc.stage.switching if use][
             :n_previous(mpc.stage)],
+        binary_stage=np.asarray(qp.binary_stage, dtype=int),
         options={"formulation": mpc.formulation, "horizon": mpc.horizon,
                  "binary_eps": BINARY_CURVATURE, "continuous_eps": CONTINUOUS_EPS})

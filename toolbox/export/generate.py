@@ -17,6 +17,15 @@ from .describe import GENERATOR_VERSION, Description, describe
 from .errors import ExportError
 from .folder import META, replace_daqp, unchanged_files
 
+#: The branch and bounds the exported step can run: ``"hmpc"``, the toolbox's stage-wise
+#: tree (``toolbox/backends/csrc/hmpc_tree.c``, the one backend ``cbnb`` runs) over
+#: DAQP's QPs; ``"daqp"``, DAQP's own branch and bound.
+TREES = ("hmpc", "daqp")
+#: The default tree (docs/benchmarks.md, "The tree in the exported C").
+DEFAULT_TREE = "daqp"
+#: The toolbox's C sources copied into an export with ``tree="hmpc"``.
+TREE_SOURCES = ("hmpc_tree.c", "hmpc_tree.h", "hmpc_presolve.c")
+
 
 @dataclass(frozen=True)
 class Generated:
@@ -78,7 +87,7 @@ def default_test_states(mpc, count: int = 20, seed: int = 0) -> np.ndarray:
 def generate(mpc, out_dir: str | Path, name: str = "hmpc", *,
              daqp_source_path: str | Path | None = None, params: Mapping | None = None,
              test_states: np.ndarray | None = None, test_cases: Sequence | None = None,
-             force: bool = False) -> Generated:
+             force: bool = False, tree: str = DEFAULT_TREE) -> Generated:
     """Write the C sources, header, Makefile and test vectors of one step of ``mpc``.
 
     Parameters
@@ -104,6 +113,11 @@ def generate(mpc, out_dir: str | Path, name: str = "hmpc", *,
         ``test_states``.
     force : bool
         Regenerate even when the folder holds the same controller.
+    tree : {"hmpc", "daqp"}
+        The branch and bound of the step: ``"hmpc"``, the toolbox's stage-wise tree
+        (SOS1 groups per stage, every prune proven; the one backend ``cbnb`` runs) over
+        DAQP's QPs, with DAQP's branch and bound answering only when it hands over;
+        ``"daqp"``, DAQP's own branch and bound.
 
     Returns
     -------
@@ -113,17 +127,19 @@ def generate(mpc, out_dir: str | Path, name: str = "hmpc", *,
     """
     if not name.isidentifier():
         raise ExportError(f"name must be a C identifier, got {name!r}")
+    if tree not in TREES:
+        raise ExportError(f"tree must be one of {', '.join(TREES)}, got {tree!r}")
     out = Path(out_dir)
     d = describe(mpc, params)
     cases = _cases(mpc, params, test_states, test_cases)
-    digest = d.digest(_digest_extra(mpc, name, params, cases))
+    digest = d.digest(_digest_extra(mpc, name, params, cases, tree))
     kept = None if force else unchanged_files(out, digest)
     if kept is not None:
         return Generated(out, name, kept, digest, False)
     src = daqp_source(daqp_source_path)
     out.mkdir(parents=True, exist_ok=True)
-    files = _write_sources(mpc, d, out, name, src, cases)
-    meta = _meta(d, name, digest, problem_hash(mpc), daqp_version(src), files)
+    files = _write_sources(mpc, d, out, name, src, cases, tree)
+    meta = _meta(d, name, digest, problem_hash(mpc), daqp_version(src), files, tree)
     (out / META).write_text(json.dumps(meta, indent=1, default=lambda a: np.asarray(a).tolist()))
     return Generated(out, name, files, digest, True)
 
@@ -139,40 +155,57 @@ def _cases(mpc, params: Mapping | None, test_states: np.ndarray | None,
     return list(test_cases)
 
 
-def _digest_extra(mpc, name: str, params: Mapping | None, cases: list) -> bytes:
+def _digest_extra(mpc, name: str, params: Mapping | None, cases: list, tree: str) -> bytes:
     """What the hash covers beyond the description: the name, the nominal parameters,
-    the test inputs and the templates."""
-    extra = json.dumps({"name": name, "params": params or {}}, sort_keys=True,
+    the tree (and its C sources), the test inputs and the templates."""
+    extra = json.dumps({"name": name, "params": params or {}, "tree": tree}, sort_keys=True,
                        default=lambda a: np.asarray(a).tolist()).encode()
     for x0, prm, prev in cases:
         extra += mpc.parameter_vector(x0, prm, prev).tobytes()
+    if tree == "hmpc":
+        extra += b"".join((_csrc() / f).read_bytes() for f in TREE_SOURCES)
     return extra + "".join((templates.HEADER, templates.STEP, templates.CHECK,
                             templates.MAKEFILE)).encode()
 
 
+def _csrc() -> Path:
+    """The folder of the toolbox's own C sources (``toolbox/backends/csrc``)."""
+    from ..backends.native import CSRC
+
+    return CSRC
+
+
 def _write_sources(mpc, d: Description, out: Path, name: str, src: Path,
-                   cases: list) -> list[str]:
-    """DAQP's sources, the data function, header, step, check program, Makefile and test
-    vectors into ``out``; returns the list of files (``FILES.txt`` written too)."""
+                   cases: list, tree: str) -> list[str]:
+    """DAQP's sources, the tree's (``tree="hmpc"``), the data function, header, step,
+    check program, Makefile and test vectors into ``out``; returns the list of files
+    (``FILES.txt`` written too)."""
     daqp_files = replace_daqp(out, src)
+    tree_files = list(TREE_SOURCES) if tree == "hmpc" else []
+    for fname in TREE_SOURCES:
+        if fname in tree_files:
+            (out / fname).write_bytes((_csrc() / fname).read_bytes())
+        elif (out / fname).exists():
+            (out / fname).unlink()             # a folder exported before with "hmpc"
     _write_data(d, out, name)
-    values = _values(d, name, daqp_version(src))
+    values = _values(d, name, daqp_version(src), tree)
     (out / f"{name}.h").write_text(_fill(templates.HEADER, values))
     (out / f"{name}.c").write_text(_fill(templates.STEP, values))
     (out / f"{name}_check.c").write_text(_fill(templates.CHECK, values))
     (out / "Makefile").write_text(_fill(templates.MAKEFILE, values))
     (out / "testvectors.txt").write_text(_test_vectors(mpc, d, cases))
     files = [f"{name}.h", f"{name}.c", f"{name}_data.c", f"{name}_data.h",
-             f"{name}_check.c", "Makefile", "testvectors.txt", "FILES.txt", META, *daqp_files]
+             f"{name}_check.c", "Makefile", "testvectors.txt", "FILES.txt", META, *tree_files,
+             *daqp_files]
     (out / "FILES.txt").write_text("\n".join(files) + "\n")
     return files
 
 
 def _meta(d: Description, name: str, digest: str, data_hash: str, version: str,
-          files: list[str]) -> dict:
+          files: list[str], tree: str) -> dict:
     """``meta.json``: the hashes and the layout the loader needs."""
     return {"hash": digest, "data_hash": data_hash, "name": name,
-            "generator": GENERATOR_VERSION,
+            "generator": GENERATOR_VERSION, "tree": tree,
             "daqp_version": version, "nx": d.nx, "n_params": d.n_params,
             "nu": int(d.u_index.size), "nb": int(d.binary.size), "n": d.n, "m": d.m,
             "horizon": d.horizon, "modes_per_stage": d.n_modes_per_stage,
@@ -203,7 +236,7 @@ def _c_name(text: str) -> str:
     return "".join(ch if ch.isalnum() or ch == "_" else "_" for ch in text)
 
 
-def _values(d: Description, name: str, version: str) -> dict[str, object]:
+def _values(d: Description, name: str, version: str, tree: str) -> dict[str, object]:
     """The template placeholders."""
     consts = "\n".join([
         _c_array("double", "LBW", d.lbw), _c_array("double", "UBW", d.ubw),
@@ -230,4 +263,9 @@ def _values(d: Description, name: str, version: str) -> dict[str, object]:
             "SZ_W": d.function.sz_w(), "SZ_IW": d.function.sz_iw(),
             "STATES": ", ".join(d.state_names), "INPUTS": ", ".join(d.input_names),
             "NSTAGE": d.n_stage_params, "NPREV": prev, "NBS": d.n_modes_per_stage,
-            "DAQP_VERSION": version, "PARAM_MACROS": macros}
+            "DAQP_VERSION": version, "PARAM_MACROS": macros,
+            "TREE": int(tree == "hmpc"),
+            "TREE_NAME": "the toolbox's stage-wise branch and bound over DAQP's QPs"
+            if tree == "hmpc" else "DAQP branch and bound",
+            "TREE_OBJ": "hmpc_tree.o hmpc_presolve.o " if tree == "hmpc" else "",
+            "STAGE": ", ".join(str(int(v)) for v in d.binary_stage) or "0"}

@@ -38,6 +38,11 @@ class ExportedController:
         self._solution.argtypes = [_D]
         self._nodes = getattr(self._lib, f"{self.name}_nodes")
         self._nodes.restype = ctypes.c_int
+        self.tree = meta.get("tree", "daqp")
+        self._tree_used = getattr(self._lib, f"{self.name}_tree_used", None)
+        if self._tree_used is not None:
+            self._tree_used.restype = ctypes.c_int
+        self._set_tighten = getattr(self._lib, f"{self.name}_set_tighten", None)
         self.nx, self.n_params = meta["nx"], meta["n_params"]
         self.nu, self.nb, self.horizon = meta["nu"], meta["nb"], meta["horizon"]
         self._x0 = np.zeros(self.nx)
@@ -64,6 +69,28 @@ class ExportedController:
     def nodes(self) -> int:
         """Branch-and-bound nodes of the last step."""
         return int(self._nodes())
+
+    def tree_used(self) -> str | None:
+        """Which tree answered the last step: ``"hmpc"`` (the toolbox's), ``"daqp"``
+        (DAQP's: the export's tree, or the toolbox's handed over), or None (no tree
+        ran: x0 outside its bounds; or an export older than generator 5)."""
+        if self._tree_used is None:
+            return None
+        return {0: "hmpc", 1: "daqp"}.get(int(self._tree_used()))
+
+    def set_tighten(self, on: bool) -> None:
+        """The relaxation of the toolbox's tree (``tree="hmpc"`` exports): True, the
+        default, is backend cbnb's tightened one; False is bnb's (more nodes, the same
+        answers).
+
+        Raises
+        ------
+        ExportError
+            For an export that runs DAQP's tree (or one older than generator 5).
+        """
+        if self._set_tighten is None or self._set_tighten(ctypes.c_int(int(on))) != 0:
+            raise ExportError(f"{self.name}: the exported step runs DAQP's branch and "
+                              "bound; tighten applies to the toolbox's tree (tree='hmpc')")
 
     def params_vector(self, params: Mapping | None = None) -> np.ndarray:
         """The parameter vector after x0 (stage parameters, previous binaries, flag)."""

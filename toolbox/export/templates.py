@@ -51,8 +51,16 @@ int @NAME@_step(const double *x0, const double *params, double *u0, int *modes,
                 double *cost);
 /* The full MIQP solution vector of the last successful step ([@NAME_U@_NW]). */
 void @NAME@_solution(double *w);
-/* Branch-and-bound nodes of the last step. */
+/* Branch-and-bound nodes of the last step (QPs solved). */
 int @NAME@_nodes(void);
+/* Which tree answered the last step: 0 the toolbox's stage-wise tree (hmpc_tree.c),
+ * 1 DAQP's branch and bound (the export's tree, or the toolbox's tree handed over),
+ * -1 no tree ran (x0 outside its bounds, a failed data evaluation). */
+int @NAME@_tree_used(void);
+/* The relaxation of the toolbox's tree: 1 (the default) moves the binaries' curvature
+ * into the linear term (backend cbnb's tighten=True), 0 keeps bnb's relaxation (more
+ * nodes, the same answers).  Returns 0, or -1 when the step runs DAQP's tree. */
+int @NAME@_set_tighten(int on);
 /* The box x0 must lie in ([@NAME_U@_NX] each; +-1e30 for no bound): the step returns
  * @NAME_U@_INFEASIBLE for an x0 outside it, so clip measured states into it first (as
  * the Python controllers do).  Either pointer may be NULL. */
@@ -81,12 +89,23 @@ void @NAME@_previous(double *previous);
 #endif
 """
 
-STEP = r"""/* @NAME@ step: MIQP data (CasADi-generated) -> DAQP branch and bound -> u0. */
+STEP = r"""/* @NAME@ step: MIQP data (CasADi-generated) -> @TREE_NAME@ -> u0. */
 #include <math.h>
 #include <string.h>
 #include "@NAME@.h"
 #include "@NAME@_data.h"
 #include "api.h"
+
+/* 1: the toolbox's stage-wise branch and bound (hmpc_tree.c, backend cbnb) over DAQP's
+ * QPs, DAQP's own branch and bound only when it hands over; 0: DAQP's branch and bound */
+#define HMPC_TREE @TREE@
+#if HMPC_TREE
+#include "hmpc_tree.h"
+int hmpc_presolve(int n, int m, const double *A, const double *lbA, const double *ubA,
+                  const double *lbx, const double *ubx, const int *is_binary,
+                  double *lbx_out, double *ubx_out, int *keep, double *A_out,
+                  double *lbA_out, double *ubA_out);
+#endif
 
 #define NX @NX@
 #define NP (@NX@ + @NPARAMS@)
@@ -111,7 +130,7 @@ static double x_[NW + 1], xlast[NW + 1];
 static double Hcc[NC * NC + 1], fc[NC + 1], Ac[NC * MR + 1], xc[NC + 1];
 static double pbu[NW + MR + 1], pbl[NW + MR + 1];
 static int psense[NW + MR + 1];
-static int nodes_ = 0;
+static int nodes_ = 0, tree_used_ = -1;
 
 static double wl[NW + 1], wu[NW + 1];   /* presolved simple bounds */
 static int keep_[MR + 1];                 /* rows handed on (not moved into bounds) */
@@ -273,6 +292,51 @@ static int polish(double *x) {
     return 1;
 }
 
+#if HMPC_TREE
+static const int STAGE[NB + 1] = {@STAGE@};
+static double Ap[NW * MR + 1], lbAp[MR + 1], ubAp[MR + 1], warm_[NB + 1];
+static int rows_[MR + 1], have_warm_ = 0, tighten_ = 1;
+static hmpc_tree_memory *memory_ = NULL;   /* root working set, carried across steps */
+
+/* The toolbox's tree on the presolved MIQP, as backend cbnb is called from Python
+ * (toolbox.reductions.presolve in C, the tightened relaxation, the rows named by their
+ * index before the presolve, the previous step's binaries shifted by one stage as the
+ * guess).  Returns 0 (x_ optimal), 1 (infeasible) or -1 (handed over). */
+static int tree_step(void) {
+    hmpc_problem p;
+    hmpc_result r;
+    int k;
+    if (!memory_) memory_ = hmpc_tree_memory_new();   /* NULL: solved without memory */
+    k = hmpc_presolve(NW, MR, At, lbA, ubA, LBW, UBW, IS_BIN, wl, wu, rows_, Ap, lbAp,
+                      ubAp);
+    memset(&p, 0, sizeof p);
+    memset(&r, 0, sizeof r);
+    p.n = NW; p.m = k; p.nb = NB;
+    p.H = H; p.f = f; p.A = Ap; p.lbA = lbAp; p.ubA = ubAp; p.lbx = wl; p.ubx = wu;
+    p.c = c_[0]; p.binary = BIN; p.stage = STAGE; p.warm = have_warm_ ? warm_ : NULL;
+    p.tighten = tighten_; p.row_ids = rows_;
+    r.x = x_;
+    hmpc_tree_solve(&p, &r, memory_);
+    nodes_ = r.nodes;
+    if (r.status == HMPC_OPTIMAL) {
+        for (k = 0; k < NB; k++) x_[BIN[k]] = rint(x_[BIN[k]]);   /* fixed at the leaf */
+        return 0;
+    }
+    if (r.status == HMPC_INFEASIBLE || r.status == HMPC_TRIVIAL_INFEASIBLE) return 1;
+    return -1;
+}
+
+/* The guess of the next step: these binaries one stage on (the last stage repeated). */
+static void remember_warm(void) {
+    int i;
+    for (i = 0; i < NB; i++) {
+        int from = i + @NBS@ < NB ? i + @NBS@ : i;
+        warm_[i] = rint(x_[BIN[from]]);
+    }
+    have_warm_ = 1;
+}
+#endif
+
 int @NAME@_step(const double *x0, const double *params, double *u0, int *modes,
                 double *cost) {
     int i, j, flag;
@@ -285,6 +349,7 @@ int @NAME@_step(const double *x0, const double *params, double *u0, int *modes,
     for (i = 0; i < NB; i++) modes[i] = -1;
     *cost = NAN;
     nodes_ = 0;
+    tree_used_ = -1;
     for (i = 0; i < NX; i++)
         if (!(x0[i] >= LBX0[i] - 1e-9 && x0[i] <= UBX0[i] + 1e-9)) return @NAME_U@_INFEASIBLE;
     memcpy(p_, x0, NX * sizeof(double));
@@ -293,11 +358,20 @@ int @NAME@_step(const double *x0, const double *params, double *u0, int *modes,
     res[0] = Hreg; res[1] = freg; res[2] = H; res[3] = f; res[4] = c_; res[5] = At;
     res[6] = lbA; res[7] = ubA;
     if (@NAME@_data(arg, res, iw_, w_, 0)) return -101;
+#if HMPC_TREE
+    tree_used_ = 0;
+    flag = tree_step();
+    if (flag == 1) { have_warm_ = 0; return @NAME_U@_INFEASIBLE; }
+    if (flag == 0) goto answer;
+    /* handed over (continuous Hessian not strictly convex, a node without a certified
+     * answer): DAQP's branch and bound answers, as bnb does in Python */
+#endif
+    tree_used_ = 1;
     if (daqp_problem(&qp)) return @NAME_U@_INFEASIBLE;
     daqp_default_settings(&s);
     out.x = x_; out.lam = lam;
     solve_qp(&out, &qp, &s);
-    nodes_ = out.nodes;
+    nodes_ += out.nodes;
     flag = out.exitflag;
     if (flag == -1) return @NAME_U@_INFEASIBLE;
     if (flag != 1 && flag != 2 && flag != 4 && flag != 5) return flag < 0 ? flag : -100;
@@ -312,6 +386,10 @@ int @NAME@_step(const double *x0, const double *params, double *u0, int *modes,
         if (pf == -1) return -100;             /* leaf pattern has no continuous point */
         if (pf < 0) return pf;
     }
+#if HMPC_TREE
+answer:
+    remember_warm();
+#endif
     {
         double J = c_[0];
         for (i = 0; i < NW; i++) {
@@ -349,6 +427,18 @@ void @NAME@_previous(double *previous) {
 }
 
 int @NAME@_nodes(void) { return nodes_; }
+
+int @NAME@_tree_used(void) { return tree_used_; }
+
+int @NAME@_set_tighten(int on) {
+#if HMPC_TREE
+    tighten_ = on != 0;
+    return 0;
+#else
+    (void)on;
+    return -1;
+#endif
+}
 
 void @NAME@_x0_bounds(double *lower, double *upper) {
     int i;
@@ -448,7 +538,7 @@ CFLAGS = -O3 -fPIC -Wall -Idaqp/include
 # for sources that use the older constant name.
 DAQP_FLAGS = -fassociative-math -fno-signed-zeros -fno-trapping-math -DEXIT_OPTIMAL=1
 DAQP_SRC = $(wildcard daqp/src/*.c)
-OBJ = @NAME@.o @NAME@_data.o $(DAQP_SRC:.c=.o)
+OBJ = @NAME@.o @NAME@_data.o @TREE_OBJ@$(DAQP_SRC:.c=.o)
 
 all: lib@NAME@.a lib@NAME@.so @NAME@_check
 

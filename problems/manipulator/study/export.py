@@ -184,7 +184,8 @@ def _part_cases(robot, cfg: ControllerConfig, recording: Recording) -> dict:
 def export_manipulator(out_dir, robot=None, cfg: ControllerConfig | None = None, *,
                        scenario=None, recording: Recording | None = None,
                        t_max: float = 12.0, daqp_source=None, build: bool = True,
-                       check: bool = True, force: bool = False) -> dict:
+                       check: bool = True, force: bool = False,
+                       tree: str = cexport.DEFAULT_TREE) -> dict:
     """Export the MIQP step, the recovery step, the safety rows, q_ev and the fallbacks
     into ``out_dir``.
 
@@ -208,6 +209,9 @@ def export_manipulator(out_dir, robot=None, cfg: ControllerConfig | None = None,
         Run ``make`` (and ``make check``) in each folder.
     force : bool
         Regenerate even where the hash matches.
+    tree : {"hmpc", "daqp"}
+        The branch and bound of the MIQP and recovery steps
+        (:func:`toolbox.export.generate`).
 
     Returns
     -------
@@ -229,7 +233,8 @@ def export_manipulator(out_dir, robot=None, cfg: ControllerConfig | None = None,
     if not recording.step or not recording.rows or not recording.dodge:
         raise cexport.ExportError("the recording has no steps (or no q_ev evaluations: "
                                  "an older recording); record a closed loop again")
-    gens = _export_miqps(HybridController(robot, cfg), out, recording, daqp_source, force)
+    gens = _export_miqps(HybridController(robot, cfg), out, recording, daqp_source, force,
+                         tree)
     spec = clearance_spec(robot, cfg, len(recording.rows[0][1]))
     gens["rows"] = _export_rows(robot, cfg, spec, out, recording, force)
     gens.update(_export_parts(robot, cfg, spec, out, recording, daqp_source, force))
@@ -241,18 +246,18 @@ def export_manipulator(out_dir, robot=None, cfg: ControllerConfig | None = None,
 
 
 def _export_miqps(ctrl: HybridController, out: Path, recording: Recording, daqp_source,
-                  force: bool) -> dict:
+                  force: bool, tree: str = cexport.DEFAULT_TREE) -> dict:
     """The MIQP step and the recovery step, checked on the recorded MIQP inputs."""
     params = recording.step[0][1]
     return {
         "step": cexport.generate(ctrl.mpc, out / FOLDERS["step"], NAME,
                                 daqp_source_path=daqp_source, params=params,
-                                test_cases=recording.step, force=force),
+                                test_cases=recording.step, force=force, tree=tree),
         "recovery": cexport.generate(ctrl.recovery, out / FOLDERS["recovery"],
                                     f"{NAME}_recovery", daqp_source_path=daqp_source,
                                     params=params,
                                     test_cases=recording.recovery or recording.step[:20],
-                                    force=force),
+                                    force=force, tree=tree),
     }
 
 
@@ -327,7 +332,7 @@ def build(**_options):
 
 def export(out, *, name: str | None = None, daqp_source=None, build: bool = True,
            robot: str = "yumi_left", scenario: str = "paper",
-           record_s: float = 12.0) -> str:
+           record_s: float = 12.0, tree: str = cexport.DEFAULT_TREE) -> str:
     """``hmpc export manipulator --out DIR``: :func:`export_manipulator`; a summary."""
     from robots import load_robot
     from robots.human import load_scenario
@@ -337,7 +342,8 @@ def export(out, *, name: str | None = None, daqp_source=None, build: bool = True
                          f"{NAME}_step, {NAME}_recovery_step, {NAME}_rows, {NAME}_dodge, "
                          f"{NAME}_evasive, {NAME}_brake); drop --name")
     gens = export_manipulator(out, load_robot(robot), scenario=load_scenario(scenario),
-                              t_max=record_s, daqp_source=daqp_source, build=build)
+                              t_max=record_s, daqp_source=daqp_source, build=build,
+                              tree=tree)
     lines = [f"{'wrote' if g.regenerated else 'unchanged (same hash)'}: {g.out_dir} "
              f"({len(g.files)} files)" for key, g in gens.items() if key != "log"]
     lines += [ln for ln in gens.get("log", "").splitlines() if ln.startswith("matched")]
