@@ -22,7 +22,7 @@ from .folder import META, replace_daqp, unchanged_files
 #: DAQP's QPs; ``"daqp"``, DAQP's own branch and bound.
 TREES = ("hmpc", "daqp")
 #: The default tree (docs/benchmarks.md, "The tree in the exported C").
-DEFAULT_TREE = "daqp"
+DEFAULT_TREE = "hmpc"
 #: The toolbox's C sources copied into an export with ``tree="hmpc"``.
 TREE_SOURCES = ("hmpc_tree.c", "hmpc_tree.h", "hmpc_presolve.c")
 
