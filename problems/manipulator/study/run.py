@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from robots.human.table import tabulate
 from toolbox.errors import ModelError
 
 from ..config import ControllerConfig, ISOConfig
@@ -39,6 +40,9 @@ __all__ = ["RunLog", "StepData", "run", "save", "metrics", "controller_class",
            "true_distance", "robot_speed", "SUBSTEPS"]
 
 log_ = logging.getLogger(__name__)
+
+#: Whether :func:`run` evaluates the scripted person in advance (``human_table``).
+HUMAN_TABLE = True
 
 
 @dataclass
@@ -105,7 +109,8 @@ def run(robot, scenario, controller: str | type = "hybrid", cfg: ControllerConfi
         iso: ISOConfig | None = None, t_max: float = 90.0, progress: bool = False,
         controller_options: dict | None = None,
         on_step: Callable[[StepData], None] | None = None,
-        faults=None, out: str | Path | None = None) -> tuple[dict, RunLog]:
+        faults=None, out: str | Path | None = None,
+        human_table: bool | None = None) -> tuple[dict, RunLog]:
     """Run one controller until the task is done or ``t_max`` (s) passes.
 
     The controller runs behind the fault guard (:func:`.faults.guard`): a step in which
@@ -125,6 +130,11 @@ def run(robot, scenario, controller: str | type = "hybrid", cfg: ControllerConfi
     then ``metrics.json`` and ``trajectory.npz`` (:func:`save`), also when an exception
     from outside the controller (the scenario, the audit, an interrupt) ends the run
     early: ``metrics["aborted"]`` then names it, and the exception propagates.
+
+    ``human_table`` (default :data:`HUMAN_TABLE`, True): the scripted person is evaluated
+    in advance at every control instant and audit sub-step of the run, in a few batched
+    calls (:func:`robots.human.table.tabulate`), instead of twice per step; False asks
+    the scenario at every step (the reference; the records are the same).
 
     Returns
     -------
@@ -169,6 +179,8 @@ def run(robot, scenario, controller: str | type = "hybrid", cfg: ControllerConfi
     start = _initial_audit(robot, q, scenario.state(0.0))
     _warm_up(ctrl, q, qd, task.target, scenario.state(0.0))
     scenario = warp(scenario, speed=faults.speed)
+    if HUMAN_TABLE if human_table is None else human_table:
+        scenario = tabulate(scenario, run_instants(steps, Ts))
     if cfg.shield:              # inside the guard: its braking stops keep the invariant
         from ..shield import shielded
 
@@ -226,6 +238,14 @@ def run(robot, scenario, controller: str | type = "hybrid", cfg: ControllerConfi
     if progress:
         print(file=sys.stderr)
     return result, log
+
+
+def run_instants(steps: int, Ts: float) -> np.ndarray:
+    """Every instant (s) at which a run of ``steps`` control steps asks for the person:
+    ``t = k Ts`` and the audit's sub-steps ``t + Ts i / SUBSTEPS`` (the same floating-point
+    expressions as the loop and :func:`.audit.true_distance`, so that they are looked up)."""
+    taus = Ts * np.arange(SUBSTEPS + 1) / SUBSTEPS
+    return np.concatenate([k * Ts + taus for k in range(steps)])
 
 
 def _initial_audit(robot, q, human) -> dict:
