@@ -61,6 +61,10 @@ int @NAME@_tree_used(void);
  * into the linear term (backend cbnb's tighten=True), 0 keeps bnb's relaxation (more
  * nodes, the same answers).  Returns 0, or -1 when the step runs DAQP's tree. */
 int @NAME@_set_tighten(int on);
+/* Free what the step keeps from one call to the next (the toolbox's tree keeps the root
+ * relaxation's working set, allocated on the first step); the next step starts cold.
+ * Nothing to free for DAQP's tree. */
+void @NAME@_release(void);
 /* The box x0 must lie in ([@NAME_U@_NX] each; +-1e30 for no bound): the step returns
  * @NAME_U@_INFEASIBLE for an x0 outside it, so clip measured states into it first (as
  * the Python controllers do).  Either pointer may be NULL. */
@@ -430,6 +434,14 @@ int @NAME@_nodes(void) { return nodes_; }
 
 int @NAME@_tree_used(void) { return tree_used_; }
 
+void @NAME@_release(void) {
+#if HMPC_TREE
+    hmpc_tree_memory_free(memory_);
+    memory_ = NULL;
+    have_warm_ = 0;
+#endif
+}
+
 int @NAME@_set_tighten(int on) {
 #if HMPC_TREE
     tighten_ = on != 0;
@@ -517,6 +529,7 @@ int main(int argc, char **argv) {
         }
     }
     fclose(fp);
+    @NAME@_release();
     printf("matched %d of %d (statuses %d of %d); mean step %.1f us\n", matched, K,
            status_ok, K, K ? 1e6 * elapsed / K : 0.0);
     if (K > 0) {
