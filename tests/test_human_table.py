@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import importlib
 import json
+import logging
 
 import numpy as np
 import pytest
@@ -80,6 +81,26 @@ def test_a_looked_up_state_is_a_fresh_array():
     assert np.any(table.state(0.05).P0 != 0.0)
 
 
+def test_only_a_scripted_motion_is_tabulated():
+    """A scenario object that is not a script (here a tracker that fails at 1 s) is
+    refused by the table, and run() asks it at every step instead: the failure comes
+    at the step it belongs to (tests/test_run_output.py checks the kept steps)."""
+    from robots.human.table import scripted
+
+    paper = load_scenario("paper")
+
+    class Tracker:
+        name = "tracker"
+
+        def state(self, t):
+            return paper.state(t)
+
+    assert scripted(paper) and scripted(warp(paper, start=1.0, speed=1.2))
+    assert not scripted(Tracker())
+    with pytest.raises(HybridError, match="only a scripted motion"):
+        tabulate(Tracker(), [0.0])
+
+
 def test_no_time_is_refused():
     with pytest.raises(HybridError, match="at least one finite time"):
         tabulate(load_scenario("paper"), [])
@@ -102,11 +123,18 @@ def test_closed_loop_records_are_unchanged(monkeypatch):
         return tables[-1]
 
     records = {}
-    for use in (False, True):
-        monkeypatch.setattr(run_module, "HUMAN_TABLE", use)
-        monkeypatch.setattr(run_module, "tabulate", spy)
-        records[use] = [deterministic_bytes(json.dumps(rec)) for i in range(3)
-                        for rec in sweep_task(SETTINGS, i, ["hybrid", "nominal"])]
+    # sweep_task quiets these loggers for good (a worker's log); restore them for the
+    # tests that read the run log after this one
+    levels = {name: logging.getLogger(name).level for name in ("problems", "toolbox")}
+    try:
+        for use in (False, True):
+            monkeypatch.setattr(run_module, "HUMAN_TABLE", use)
+            monkeypatch.setattr(run_module, "tabulate", spy)
+            records[use] = [deterministic_bytes(json.dumps(rec)) for i in range(3)
+                            for rec in sweep_task(SETTINGS, i, ["hybrid", "nominal"])]
+    finally:
+        for name, level in levels.items():
+            logging.getLogger(name).setLevel(level)
     assert len(tables) == 6
     assert all(t.misses == 0 and t.hits > 0 for t in tables)
     assert records[True] == records[False]

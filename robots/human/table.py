@@ -23,7 +23,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..errors import ScenarioError
 from .scenario import HumanState
 
-__all__ = ["TabulatedScenario", "tabulate"]
+__all__ = ["TabulatedScenario", "scripted", "tabulate"]
 
 #: Instants per batched call while the table is built (bounds the temporaries).
 CHUNK = 2048
@@ -39,12 +39,17 @@ class TabulatedScenario:
     Parameters
     ----------
     scenario : Scenario or WarpedScenario
-        Anything with ``state(t)`` for an array of times ``t`` (s).
+        A scripted motion (:func:`scripted`), with ``state(t)`` for an array of times
+        ``t`` (s).
     times : array_like
         The instants to tabulate (s, the scenario's clock); duplicates are fine.
     """
 
     def __init__(self, scenario: Any, times: ArrayLike) -> None:
+        if not scripted(scenario):
+            raise ScenarioError(f"only a scripted motion (Scenario, WarpedScenario) can be "
+                                f"tabulated, not {type(scenario).__name__}: ask its state "
+                                "at each time instead")
         flat = np.unique(np.asarray(times, dtype=float).reshape(-1))
         if flat.size == 0 or not np.all(np.isfinite(flat)):
             raise ScenarioError("tabulate needs at least one finite time (s)")
@@ -89,6 +94,19 @@ class TabulatedScenario:
 
     def __repr__(self) -> str:
         return f"TabulatedScenario({self.scenario!r}, {self.times.size} instants)"
+
+
+def scripted(scenario: Any) -> bool:
+    """Whether ``scenario`` is a scripted motion, known in advance: a
+    :class:`~robots.human.Scenario`, or a :class:`~robots.human.warp.WarpedScenario` of
+    one.  Anything else with a ``state`` (a live tracker, a wrapper that may fail or
+    change at some time) must be asked at the time itself, not tabulated."""
+    from .scenario import Scenario
+    from .warp import WarpedScenario
+
+    if isinstance(scenario, WarpedScenario):
+        return scripted(scenario.base)
+    return isinstance(scenario, Scenario)
 
 
 def _frozen(arr: NDArray) -> NDArray:

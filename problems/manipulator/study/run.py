@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from robots.human.table import tabulate
+from robots.human.table import scripted, tabulate
 from toolbox.errors import ModelError
 
 from ..config import ControllerConfig, ISOConfig
@@ -134,7 +134,9 @@ def run(robot, scenario, controller: str | type = "hybrid", cfg: ControllerConfi
     ``human_table`` (default :data:`HUMAN_TABLE`, True): the scripted person is evaluated
     in advance at every control instant and audit sub-step of the run, in a few batched
     calls (:func:`robots.human.table.tabulate`), instead of twice per step; False asks
-    the scenario at every step (the reference; the records are the same).
+    the scenario at every step (the reference; the records are the same).  Only a
+    scripted motion is tabulated (:func:`robots.human.table.scripted`); any other
+    scenario object (a live tracker, a wrapper) is asked at every step.
 
     Returns
     -------
@@ -179,7 +181,7 @@ def run(robot, scenario, controller: str | type = "hybrid", cfg: ControllerConfi
     start = _initial_audit(robot, q, scenario.state(0.0))
     _warm_up(ctrl, q, qd, task.target, scenario.state(0.0))
     scenario = warp(scenario, speed=faults.speed)
-    if HUMAN_TABLE if human_table is None else human_table:
+    if (HUMAN_TABLE if human_table is None else human_table) and scripted(scenario):
         scenario = tabulate(scenario, run_instants(steps, Ts))
     if cfg.shield:              # inside the guard: its braking stops keep the invariant
         from ..shield import shielded
