@@ -74,6 +74,11 @@ class Controller:
     def reset(self) -> None:
         """Forget the previous step."""
 
+    def command_replaced(self, u: np.ndarray) -> None:
+        """Told that this step's command was not applied and ``u`` (rad/s^2) was instead
+        (a shield's braking).  A controller with memory of its own plan forgets or
+        re-seeds it; the default has none and does nothing."""
+
     def nominal(self, q, qd, target) -> np.ndarray:
         """Nominal accelerations (N, n) towards ``target``."""
         return self.tga.accelerations(q, qd, target, self.cfg.Ts, self.cfg.N)

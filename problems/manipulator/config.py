@@ -110,6 +110,13 @@ class ControllerConfig:
         Stage h keeps clear of the volume the human can reach by time h Ts (an extension
         of eq. 3: same frozen E, per-stage H); False is the paper's single volume over the
         whole horizon for every stage.
+    braking_terminal : bool
+        Add the braking terminal row (docs/safety.md, "The guarantee inside the MPC"): the
+        state at stage N must be able to brake to rest (every joint at the robot's full
+        deceleration, as the shield brakes) clear of the human's reachable occupancy, by
+        ``d_min``, to first order in the frozen rows.  Implies the stage-wise reading of
+        ``stagewise_swept`` (stage h against the occupancy at time h Ts).  Per-step MIQP:
+        n + 1 more continuous variables and 3 n + ``max_pairs`` more rows, at stage N only.
     gate_corrective : bool
         Allow the soft and hard modes only in steps where the nominal sequence breaks a
         safety row (the paper: f enforces eq. 3 "in those cases when other modes
@@ -163,6 +170,7 @@ class ControllerConfig:
     one_step_objective: str = "target"
     corrective_limits: str = "full"
     stagewise_swept: bool = False
+    braking_terminal: bool = False
     gate_corrective: bool = False
     shield: bool = False
     shield_margin: float = 0.02
@@ -261,7 +269,8 @@ class ControllerConfig:
         return replace(self, **changes)
 
 
-_BOOLS = ("csf_null_space", "stagewise_swept", "gate_corrective", "realtime", "shield")
+_BOOLS = ("csf_null_space", "stagewise_swept", "braking_terminal", "gate_corrective", "realtime",
+          "shield")
 _INTS = ("N", "max_pairs", "node_budget", "shield_substeps")
 _MAY_BE_INFINITE = ("j_max",)
 _TEXT = ("backend", "one_step_objective", "corrective_limits")

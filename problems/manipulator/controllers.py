@@ -23,15 +23,23 @@ from .avoidance import OneStepAvoidance
 from .command import Command, Controller, human_bounds, swept_volumes
 from .config import ControllerConfig, ISOConfig
 from .hybrid_model import (
+    BRAKING_PARAMETERS,
     MODES,
     applied_acceleration,
     manipulator_mpc,
     nominal_is_safe,
     stage_mode,
 )
-from .safety import reach_growth, robot_geometry, safety_rows, stagewise_bounds
+from .safety import (
+    braking_terminal_rows,
+    reach_growth,
+    robot_geometry,
+    safety_rows,
+    stagewise_bounds,
+)
 from .safety_field import dodge_configuration
 from .scaling import ScalingController
+from .shield.braking import lipschitz_radii
 from .trajectory import TrajectoryGenerator
 
 __all__ = ["Command", "Controller", "human_bounds", "swept_volumes", "NominalController",
@@ -74,7 +82,9 @@ class HybridController(Controller):
         # the corrective limits bound qd at every stage and the hard acceleration f
         v_lim, a_lim = c.corrective_limits_of(robot)
         self.mpc = manipulator_mpc(robot.q_lower, robot.q_upper, v_lim, a_lim, c,
-                                   **mpc_options)
+                                   a_brake=robot.a_max, **mpc_options)
+        # lever-arm bounds of the braking terminal row: the shield's own (Lemma 2)
+        self.rho = lipschitz_radii(robot) if c.braking_terminal else None
         self.recovery = manipulator_mpc(robot.q_lower, robot.q_upper, v_lim, a_lim, c,
                                         recovery=True, **mpc_options)
         self.dodge_tga = TrajectoryGenerator(v_lim * c.dodge_scale, a_lim * c.dodge_scale,
@@ -89,6 +99,14 @@ class HybridController(Controller):
         self.recovery.reset()
         self.steps = 0
 
+    def command_replaced(self, u) -> None:
+        """Told that this step's command was not applied, ``u`` (rad/s^2) was (a shield's
+        braking): forget the plan the MIQP memory assumes applied (the switching
+        penalty's previous binaries, the shifted warm start, the solver's memory).
+        A braking stop is none of eq. 5's modes, so there is nothing to re-seed with."""
+        self.mpc.reset()
+        self.recovery.reset()
+
     def _ee_of(self, target) -> np.ndarray:
         key = tuple(np.round(target, 12))
         if getattr(self, "_ee_key", None) != key:
@@ -98,11 +116,12 @@ class HybridController(Controller):
     def parameters(self, q, qd, target, human) -> tuple[dict, dict, object]:
         """The MIQP parameters of this step, diagnostics, and the safety rows."""
         c, robot = self.cfg, self.robot
-        swept, too_fast = swept_volumes(human, c.horizon_s, allow_shift=not c.stagewise_swept)
+        stagewise = c.stagewise_swept or c.braking_terminal
+        swept, too_fast = swept_volumes(human, c.horizon_s, allow_shift=not stagewise)
         geo = robot_geometry(robot, q)
         rows = self.safety_rows(q, geo, swept)
         H = rows.H
-        if c.stagewise_swept:
+        if stagewise:
             v_max, _ = human_bounds(human)
             times = c.Ts * np.arange(1, c.N + 1) * (c.horizon_s / (c.N * c.Ts))
             H = stagewise_bounds(rows, swept.growth,
@@ -112,6 +131,11 @@ class HybridController(Controller):
         u_dodge = self.dodge_tga.accelerations(q, qd, q_ev, c.Ts, c.N)
         params = {"u_nom": u_nom, "u_dodge": u_dodge, "q_f": target, "q_now": q,
                   "E": rows.E, "H": H}
+        if c.braking_terminal:
+            v_cap, _ = human_bounds(human)
+            brk = braking_terminal_rows(rows, H[-1], self.rho, self.v_lim, robot.a_max,
+                                        np.broadcast_to(v_cap, (len(human.radii),)))
+            params.update(K_brake=brk.K, vh_brake=brk.vh, H_brake=brk.H)
         if c.gate_corrective:
             params["allow"] = 0.0 if nominal_is_safe(q, qd, u_nom, rows.E, H, c.Ts) else 1.0
         info = {"swept_distance": rows.min_distance, "pairs": int(len(rows.pairs)),
@@ -165,6 +189,8 @@ class HybridController(Controller):
             self.recovery.memory = self.mpc.memory
             if "allow" in params:
                 params = dict(params, allow=1.0)
+            # the recovery problem has no braking terminal row (the shield, if any, guards)
+            params = {k: v for k, v in params.items() if k not in BRAKING_PARAMETERS}
             _, rec = self.recovery.step(x0, params, **self.cfg.solve_limits())
             if rec.status is Status.OPTIMAL:
                 info["status"] = "recovery"

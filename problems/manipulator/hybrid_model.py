@@ -18,10 +18,17 @@ from __future__ import annotations
 
 import numpy as np
 
+from toolbox.errors import ModelError
 from toolbox.hybrid import AtMostOne, Cost, HybridSystem
 from toolbox.mpc import HybridMPC
 
 from .config import ControllerConfig
+
+#: weight of the braking terminal row's auxiliaries w (rad/s)^-2 and tau (s^-2)
+BRAKE_AUX_WEIGHT = 1e-4
+
+#: the parameters of the braking terminal row (:func:`add_braking_terminal`)
+BRAKING_PARAMETERS = ("K_brake", "vh_brake", "H_brake")
 
 #: the modes of eq. 5, by the binaries that select them: neither, d1 (soft), d2 (hard)
 MODES = ("nominal", "soft", "hard")
@@ -72,12 +79,16 @@ def nominal_is_safe(q, qd, u_nom, E, H, Ts: float) -> bool:
 
 def manipulator_system(q_lower: np.ndarray, q_upper: np.ndarray, v_max: np.ndarray,
                        a_max: np.ndarray, cfg: ControllerConfig,
-                       recovery: bool = False) -> HybridSystem:
+                       recovery: bool = False, a_brake: np.ndarray | None = None
+                       ) -> HybridSystem:
     """The hybrid system for ``n`` actuated joints with limits (rad, rad/s, rad/s^2).
 
     With ``recovery`` the safety rows get one slack per stage (``slack >= 0``, m), for the
     recovery problem solved when the clearance is already below the margin and the hard
-    rows admit no solution.
+    rows admit no solution; the recovery problem has no braking terminal row.  With
+    ``cfg.braking_terminal`` (and not ``recovery``) the braking terminal row of
+    :func:`add_braking_terminal` is added, for braking decelerations ``a_brake``
+    (rad/s^2; default ``a_max``).
     """
     n = len(a_max)
     Ts = cfg.Ts
@@ -110,7 +121,41 @@ def manipulator_system(q_lower: np.ndarray, q_upper: np.ndarray, v_max: np.ndarr
         s.constraint(E @ (q_next - q_now) - slack, ub=H, name="safety")
     else:
         s.constraint(E @ (q_next - q_now), ub=H, name="safety")
+        if cfg.braking_terminal:
+            add_braking_terminal(s, q, qd, q_now, E, v_max,
+                                 a_max if a_brake is None else a_brake, cfg.max_pairs)
     return s
+
+
+def add_braking_terminal(s: HybridSystem, q, qd, q_now, E, v_max, a_brake,
+                         max_pairs: int) -> None:
+    """The braking terminal row (docs/safety.md, "The guarantee inside the MPC").
+
+    Terminal auxiliaries ``w`` (n, rad/s) and ``tau`` (s) with ``w >= |qd_N|`` (two rows
+    per joint) and ``tau >= w_i / a_brake_i`` (one row per joint), and per safety pair r::
+
+        E_r (q_N - q_now) + K_r w + vh_r tau <= H_T,r
+
+    with the parameters ``K`` (max_pairs, n; m s/rad: the pair's robot capsule's lever
+    arms times ``v_max / (2 a_brake)``), ``vh`` (max_pairs; m/s: the pair's body part's
+    speed bound) and ``H_T`` (max_pairs; m) set every step by the controller
+    (:func:`problems.manipulator.safety.braking_terminal_rows`).
+    """
+    v_max, a_brake = np.asarray(v_max, float), np.asarray(a_brake, float)
+    if np.any(a_brake <= 0):
+        raise ModelError(f"braking decelerations must be > 0 rad/s^2, got {a_brake}")
+    n = len(v_max)
+    K = s.parameter("K_brake", (max_pairs, n))
+    vh = s.parameter("vh_brake", max_pairs)
+    H_T = s.parameter("H_brake", max_pairs)
+    w = s.auxiliary("w_brake", n, lb=0.0, ub=v_max, terminal=True)
+    tau = s.auxiliary("tau_brake", 1, lb=0.0, ub=float(np.max(v_max / a_brake)),
+                      terminal=True)
+    s.constraint(w - qd, lb=0.0, name="brake_speed_pos", terminal=True)
+    s.constraint(w + qd, lb=0.0, name="brake_speed_neg", terminal=True)
+    s.constraint(a_brake * tau - w, lb=0.0, name="brake_time", terminal=True)
+    s.constraint(E @ (q - q_now) + K @ w + vh * tau, ub=H_T, name="brake_terminal",
+                 terminal=True)
 
 
 def manipulator_cost(s: HybridSystem, cfg: ControllerConfig) -> Cost:
@@ -124,6 +169,11 @@ def manipulator_cost(s: HybridSystem, cfg: ControllerConfig) -> Cost:
         cost.track(v["qd"].sym, cfg.w_qd, terminal_weight=cfg.w_qd_terminal)
     if cfg.w_switch > 0:
         cost.switch_penalty(v["d1"].sym, cfg.w_switch).switch_penalty(v["d2"].sym, cfg.w_switch)
+    if "w_brake" in v:
+        # w and tau enter no other term: a tiny weight makes the QP strictly convex (DAQP
+        # needs it) and keeps them at their lower bounds max|qd_N|, max w / a
+        cost.terminal_track(v["w_brake"].sym, BRAKE_AUX_WEIGHT)
+        cost.terminal_track(v["tau_brake"].sym, BRAKE_AUX_WEIGHT)
     if "slack" in v:
         # exact-penalty style: a linear price dominates every other term per metre of
         # missing clearance, the quadratic part spreads the recovery over the horizon
@@ -132,7 +182,8 @@ def manipulator_cost(s: HybridSystem, cfg: ControllerConfig) -> Cost:
 
 
 def manipulator_mpc(q_lower, q_upper, v_max, a_max, cfg: ControllerConfig,
-                    recovery: bool = False, **mpc_options) -> HybridMPC:
-    """The parametric hybrid MPC, built once (``recovery``: with slacked safety rows)."""
-    s = manipulator_system(q_lower, q_upper, v_max, a_max, cfg, recovery)
+                    recovery: bool = False, a_brake=None, **mpc_options) -> HybridMPC:
+    """The parametric hybrid MPC, built once (``recovery``: with slacked safety rows;
+    ``a_brake``: braking decelerations of the braking terminal row, rad/s^2)."""
+    s = manipulator_system(q_lower, q_upper, v_max, a_max, cfg, recovery, a_brake)
     return HybridMPC(s, manipulator_cost(s, cfg), cfg.N, backend=cfg.backend, **mpc_options)

@@ -104,3 +104,58 @@ def stagewise_bounds(rows: SafetyRows, growth_full: np.ndarray,
     for r, (_, j) in enumerate(rows.pairs):
         H[:, r] += growth_full[j] - growth_stage[:, j]
     return H
+
+
+@dataclass(frozen=True)
+class BrakingRows:
+    """Parameters of the braking terminal row (:func:`braking_terminal_rows`).
+
+    K : (max_pairs, n), m s/rad; vh : (max_pairs,), m/s; H : (max_pairs,), m.
+    """
+
+    K: np.ndarray
+    vh: np.ndarray
+    H: np.ndarray
+
+
+def braking_terminal_rows(rows: SafetyRows, H_N: np.ndarray, rho: np.ndarray,
+                          v_bar: np.ndarray, a_brake: np.ndarray,
+                          v_human: np.ndarray) -> BrakingRows:
+    """The braking terminal row's parameters for the safety pairs of ``rows``.
+
+    Row r of pair (robot capsule c, body part j) reads
+    ``E_r (q_N - q_k) + K_r w + vh_r tau <= H_N,r`` (docs/safety.md, "The guarantee inside
+    the MPC"), with ``K_r = rho_c * v_bar / (2 a_brake)`` (m s/rad: the capsule's
+    displacement per unit |qd| while braking) and ``vh_r = V_j`` (m/s: the part's speed
+    cap).  The stop is the continuous one (each joint at constant ``a_brake`` until rest);
+    the sampled braking law of the shield stops within one more interval (its path
+    exceeds ``qd^2 / (2 a)`` by at most ``a Ts^2 / 8``, its stop time ``|qd| / a`` by at
+    most ``Ts``), which the row leaves to the shield: a constant for it would apply at
+    rest too and make the row infeasible whenever the person is near a stopped arm.
+
+    Parameters
+    ----------
+    rows : SafetyRows
+        The frozen rows of this step (their pairs).
+    H_N : numpy.ndarray
+        Right-hand sides of the safety rows at stage N (against the occupancy at t_N),
+        (max_pairs,), m.
+    rho : numpy.ndarray
+        Lever-arm bounds of every robot capsule and joint, (nc, n), m
+        (:func:`problems.manipulator.shield.lipschitz_radii`).
+    v_bar : numpy.ndarray
+        The MPC's joint speed bound (|qd| <= v_bar at every stage), (n,), rad/s.
+    a_brake : numpy.ndarray
+        Braking deceleration of each joint, (n,), rad/s^2.
+    v_human : numpy.ndarray
+        Speed cap of each body part, (nh,), m/s.
+    """
+    m, n = rows.E.shape
+    K, vh, H = np.zeros((m, n)), np.zeros(m), np.full(m, PAD_H)
+    if len(rows.pairs):
+        c, j = rows.pairs[:, 0], rows.pairs[:, 1]
+        k = len(rows.pairs)
+        K[:k] = rho[c] * (np.asarray(v_bar, float) / (2.0 * np.asarray(a_brake, float)))
+        vh[:k] = v_human[j]
+        H[:k] = H_N[:k]
+    return BrakingRows(K, vh, H)

@@ -145,9 +145,15 @@ class HybridSystem:
         """Declare a binary decision input (a mode switch), values in {0, 1}."""
         return self._add(name, size, 0.0, 1.0, Kind.BINARY)
 
-    def auxiliary(self, name: str, size: int = 1, lb=None, ub=None) -> ca.SX:
-        """Declare a continuous auxiliary decision variable with bounds."""
-        return self._add(name, size, lb, ub, Kind.AUX)
+    def auxiliary(self, name: str, size: int = 1, lb=None, ub=None, *,
+                  terminal: bool = False) -> ca.SX:
+        """Declare a continuous auxiliary decision variable with bounds.
+
+        With ``terminal`` it exists at the terminal stage N only, for terminal constraints
+        and terminal cost terms (e.g. an epigraph of a terminal speed); a stage constraint
+        or stage cost that uses it is refused when the problem is built.
+        """
+        return self._add(name, size, lb, ub, Kind.TERMINAL_AUX if terminal else Kind.AUX)
 
     def parameter(self, name: str, shape: int | tuple[int, int] = 1, lb=None,
                   ub=None, *, unit: str = "") -> ca.SX:
@@ -261,7 +267,8 @@ class HybridSystem:
         """Require ``lb <= expr <= ub`` at every stage (or at the terminal state only).
 
         ``expr`` must be affine in states and decision variables; ``lb``/``ub`` numbers or
-        parameter expressions.  Terminal constraints may involve states and parameters only.
+        parameter expressions.  Terminal constraints may involve states, parameters and
+        terminal auxiliaries (``auxiliary(..., terminal=True)``) only.
         """
         e = as_column(expr, "constraint")
         lo = _broadcast(as_column(lb, "constraint bound"), e.numel(), "lower bound")

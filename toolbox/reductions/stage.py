@@ -145,7 +145,8 @@ def lower(ocp: HybridOCP) -> StageModel:
     lbgN = ca.vertcat(*[c.lb for c in term]) if term else ca.SX(0, 1)
     ubgN = ca.vertcat(*[c.ub for c in term]) if term else ca.SX(0, 1)
     if ca.depends_on(gN, V):
-        raise ModelError("terminal constraints may involve states and parameters only")
+        raise ModelError("terminal constraints may involve states, parameters and terminal "
+                         "auxiliaries (auxiliary(..., terminal=True)) only")
     if ca.depends_on(g, Tv):
         raise ModelError("stage constraints may not involve terminal decisions")
     linear_parts(gN, XT, "a terminal constraint")

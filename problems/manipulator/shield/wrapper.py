@@ -37,6 +37,12 @@ class Shield:
     Same interface as the controllers (``name``, ``modes``, ``command``, ``reset``,
     ``brake``, ``cfg``; other attributes are the wrapped controller's).
 
+    When a command is refused, the wrapped controller's ``command_replaced(u)`` is called,
+    if it has one, with the braking acceleration applied instead (rad/s^2), so that a
+    controller with memory of its own plan (the hybrid's switching reference and warm
+    start) does not believe the refused command was applied.  A controller without the
+    method is shielded all the same.
+
     Parameters
     ----------
     ctrl : Controller
@@ -95,7 +101,11 @@ class Shield:
                     "braking", t, self.name, cmd.mode, why)
         info["shield"] = "brake"
         info["shield_refused_mode"] = cmd.mode
-        return Command(self.brake(qd), SHIELD_MODE, cmd.solve_time_s, False, info)
+        u_brake = self.brake(qd)
+        tell = getattr(self.ctrl, "command_replaced", None)
+        if callable(tell):
+            tell(u_brake)
+        return Command(u_brake, SHIELD_MODE, cmd.solve_time_s, False, info)
 
 
 def shielded(ctrl, cfg) -> Shield:
