@@ -14,8 +14,9 @@ either ``single`` (the paper's one swept volume for every stage) or ``terminal``
 (400, the default; ``realtime`` off) bounds every MIQP, so no figure depends on the load.
 Each run is one JSON file ``OUT/<robot>/<scenario>/<controller>_<setting>.json``
 (metrics, audit, MIQP solve time median and p99 over the steps that solved one, wall
-time); existing files are reused.  Prints one Markdown table per robot and writes it to
-``OUT/terminal.md``.
+time); existing files are reused.  Prints a compact table (task time and interventions of every
+setting, per robot and scenario) and one detailed table per robot, and writes them to
+``OUT/terminal.md``; ``--report`` only prints what is there.
 """
 
 from __future__ import annotations
@@ -113,6 +114,29 @@ def table(out: Path, robot: str, scenarios, horizons) -> str:
     return "\n".join(lines) + "\n"
 
 
+def compact(out: Path, robots, scenarios, horizons) -> str:
+    """One row per robot and scenario: task time (s) and interventions of every setting,
+    the hybrid's moving contacts summed (must be 0)."""
+    cols = [("hybrid", v, N) for N in horizons for v in VARIANTS] + \
+        [("scaling", "", 5), ("ssm", "", 5)]
+    head = [f"hybrid N={N} {v}" if c == "hybrid" else c for c, v, N in cols]
+    lines = ["| robot | scenario | " + " | ".join(head) + " | moving contacts, all |",
+             "|" + "---|" * (len(cols) + 3)]
+    for r in robots:
+        for sc in scenarios:
+            cells, moving = [], 0
+            for c, v, N in cols:
+                f = out / r / sc / f"{tag(c, v, N)}.json"
+                if not f.is_file():
+                    cells.append("not run")
+                    continue
+                m = json.loads(f.read_text())
+                moving += m["contacts_moving"]
+                cells.append(f"{_time(m)} ({m['shield_interventions']})")
+            lines.append(f"| {r} | {sc} | " + " | ".join(cells) + f" | {moving} |")
+    return "\n".join(lines) + "\n"
+
+
 def sizes(robots, horizons) -> str:
     """The per-step MIQP's size (variables, rows, binaries) at the paper scenario's first
     step, single volume against the terminal row."""
@@ -169,7 +193,8 @@ def main(argv=None) -> None:
             for line in pool.map(one, jobs):
                 print(line, flush=True)
         print(f"wall {time.perf_counter() - t0:.0f} s, load {os.getloadavg()}")
-    text = "\n".join(table(out, r, scenarios, horizons) for r in robots)
+    text = compact(out, robots, scenarios, horizons) + "\n" + \
+        "\n".join(table(out, r, scenarios, horizons) for r in robots)
     out.mkdir(parents=True, exist_ok=True)
     (out / "terminal.md").write_text(text)
     print(text)
