@@ -75,6 +75,8 @@ NOT_RUN = {
                                         "(minutes to half an hour)",
     "python benchmarks/shield_": "benchmarks of the shield (minutes); benchmarks never run "
                                  "in the tests",
+    "python benchmarks/terminal_": "benchmarks of the braking terminal row (minutes to an "
+                                   "hour); benchmarks never run in the tests",
     "hmpc run manipulator --robot my_arm.urdf --actuated j1,j2,j3":
         "my_arm.urdf and j1,j2,j3 stand for the reader's robot; docs/manipulator.md runs "
         "the same options on a URDF it writes",

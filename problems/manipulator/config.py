@@ -117,6 +117,8 @@ class ControllerConfig:
         ``d_min``, to first order in the frozen rows.  Implies the stage-wise reading of
         ``stagewise_swept`` (stage h against the occupancy at time h Ts).  Per-step MIQP:
         n + 1 more continuous variables and 3 n + ``max_pairs`` more rows, at stage N only.
+        The ``gate_corrective`` gate does not look at this row (a closed gate with a
+        violated row goes to the recovery MIQP, which has none).
     gate_corrective : bool
         Allow the soft and hard modes only in steps where the nominal sequence breaks a
         safety row (the paper: f enforces eq. 3 "in those cases when other modes
