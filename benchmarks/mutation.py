@@ -77,9 +77,9 @@ MUTATIONS = (
              "return human.v_max, True", "volumes not enlarged for a too fast person"),
     Mutation("one_step_volumes", M + "controllers.py",
              "swept, too_fast = swept_volumes(human, c.horizon_s, allow_shift=not "
-             "c.stagewise_swept)",
+             "stagewise)",
              "swept, too_fast = swept_volumes(human, c.Ts, allow_shift=not "
-             "c.stagewise_swept)", "the hybrid's volumes cover one step, not the horizon"),
+             "stagewise)", "the hybrid's volumes cover one step, not the horizon"),
     # --- the hybrid's fallback chain
     Mutation("recovery_never", M + "controllers.py",
              "            if rec.status is Status.OPTIMAL:",
