@@ -123,18 +123,15 @@ def test_closed_loop_records_are_unchanged(monkeypatch):
         return tables[-1]
 
     records = {}
-    # sweep_task quiets these loggers for good (a worker's log); restore them for the
-    # tests that read the run log after this one
+    # sweep_task quiets these loggers while it runs (a worker's log), and gives them back
+    # their levels: the tests that read the run log after this one depend on it
     levels = {name: logging.getLogger(name).level for name in ("problems", "toolbox")}
-    try:
-        for use in (False, True):
-            monkeypatch.setattr(run_module, "HUMAN_TABLE", use)
-            monkeypatch.setattr(run_module, "tabulate", spy)
-            records[use] = [deterministic_bytes(json.dumps(rec)) for i in range(3)
-                            for rec in sweep_task(SETTINGS, i, ["hybrid", "nominal"])]
-    finally:
-        for name, level in levels.items():
-            logging.getLogger(name).setLevel(level)
+    for use in (False, True):
+        monkeypatch.setattr(run_module, "HUMAN_TABLE", use)
+        monkeypatch.setattr(run_module, "tabulate", spy)
+        records[use] = [deterministic_bytes(json.dumps(rec)) for i in range(3)
+                        for rec in sweep_task(SETTINGS, i, ["hybrid", "nominal"])]
+    assert {name: logging.getLogger(name).level for name in levels} == levels
     assert len(tables) == 6
     assert all(t.misses == 0 and t.hits > 0 for t in tables)
     assert records[True] == records[False]

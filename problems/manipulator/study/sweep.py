@@ -144,12 +144,22 @@ def sweep_task(settings: dict, run: int, controllers: list[str]) -> list[dict]:
     ``fault_spec`` and ``robot_choice``.  Runs on a worker (one scenario built for all the
     controllers); deterministic for given settings.
     """
+    quiet = {name: logging.getLogger(name) for name in ("problems", "toolbox")}
+    levels = {name: log.level for name, log in quiet.items()}
+    for log in quiet.values():              # fault details are in the record, not the log
+        log.setLevel(logging.ERROR)
+    try:
+        return _sweep_records(settings, run, controllers)
+    finally:                                # an in-process caller keeps its own levels
+        for name, log in quiet.items():
+            log.setLevel(levels[name])
+
+
+def _sweep_records(settings: dict, run: int, controllers: list[str]) -> list[dict]:
     from ..config import ControllerConfig
     from .faults import FaultSpec
     from .run import run as run_once
 
-    for name in ("problems", "toolbox"):    # fault details are in the record, not the log
-        logging.getLogger(name).setLevel(logging.ERROR)
     scenario, params, occlusion = scenario_for_run(settings, run)
     robot_name = _robot_for_run(settings, run)
     cfg = ControllerConfig(**settings["cfg"])
