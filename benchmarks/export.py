@@ -19,7 +19,6 @@ is cached under ``~/.cache/hmpc/bench`` (rebuilt only when the controller change
 from __future__ import annotations
 
 import argparse
-import re
 import subprocess
 import tempfile
 import time
@@ -42,17 +41,11 @@ def c_times(folder: Path, name: str, repeats: int) -> list[str]:
     """The check program's own timing lines (once per input, then best of ``repeats``)."""
     lines = []
     for r in (1, repeats):
-        run = subprocess.run([f"./{name}_check", "testvectors.txt", str(r)], cwd=folder,
-                             capture_output=True, text=True)
-        found = re.search(r"median ([\d.]+) us, p99 ([\d.]+) us, max ([\d.]+) us",
-                          run.stdout)
-        matched = re.search(r"matched \d+ of \d+", run.stdout)
-        if found:
-            med, p99, mx = (float(v) / 1e3 for v in found.groups())
-            label = "once per input" if r == 1 else f"best of {r} per input"
-            lines.append(f"C step inside C ({label}):".ljust(42) +
-                         f"median {med:.3f}  p99 {p99:.3f}  max {mx:.3f} ms  "
-                         f"[{matched.group(0) if matched else '?'}]")
+        t = export.check_times(folder, name, r)
+        label = "once per input" if r == 1 else f"best of {r} per input"
+        lines.append(f"C step inside C ({label}):".ljust(42) +
+                     f"median {t.median_us / 1e3:.3f}  p99 {t.p99_us / 1e3:.3f}  "
+                     f"max {t.max_us / 1e3:.3f} ms  [matched {t.matched} of {t.total}]")
     return lines
 
 

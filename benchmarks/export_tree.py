@@ -18,8 +18,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import re
-import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -32,16 +30,11 @@ def c_times(folder: Path, name: str, repeats: int) -> list[str]:
     """The check program's lines: once per step, then best of ``repeats``."""
     lines = []
     for r in (1, repeats):
-        run = subprocess.run([f"./{name}_check", "testvectors.txt", str(r)], cwd=folder,
-                             capture_output=True, text=True)
-        timing = re.search(r"median ([\d.]+) us, p99 ([\d.]+) us, max ([\d.]+) us",
-                           run.stdout)
-        matched = re.search(r"matched \d+ of \d+", run.stdout)
+        t = export.check_times(folder, name, r)
         label = "once per step" if r == 1 else f"best of {r} per step"
-        if timing:
-            med, p99, mx = timing.groups()
-            lines.append(f"  C step ({label}):".ljust(34) + f"median {med} us  p99 {p99} us"
-                         f"  max {mx} us  [{matched.group(0) if matched else '?'}]")
+        lines.append(f"  C step ({label}):".ljust(34) + f"median {t.median_us} us  "
+                     f"p99 {t.p99_us} us  max {t.max_us} us  "
+                     f"[matched {t.matched} of {t.total}]")
     return lines
 
 

@@ -68,6 +68,24 @@ def test_make_check_matches_python(exported):
     assert found.group(1) == found.group(2) == str(STATES), log
 
 
+def test_check_times_reads_the_check_program(exported):
+    _, out, _ = exported
+    t = export.check_times(out, "bm", repeats=2)
+    assert (t.matched, t.total, t.repeats) == (STATES, STATES, 2)
+    assert 0 < t.median_us <= t.p99_us <= t.max_us
+    (out / "testvectors.txt").rename(out / "vectors.moved")
+    try:
+        with pytest.raises(export.ExportError, match="no timing"):
+            export.check_times(out, "bm")
+    finally:
+        (out / "vectors.moved").rename(out / "testvectors.txt")
+
+
+def test_check_times_without_a_build_names_the_fix(tmp_path):
+    with pytest.raises(export.ExportError, match="toolbox.export.build"):
+        export.check_times(tmp_path, "bm")
+
+
 def test_known_optimum(exported):
     _, out, _ = exported
     ctrl = export.load(out)

@@ -18,7 +18,7 @@ See docs/export.md.
 
 from __future__ import annotations
 
-from .build import build
+from .build import CheckTimes, build, check_times
 from .clearance import ClearanceRowsLibrary, ClearanceSpec, generate_clearance, load_clearance
 from .daqp_source import daqp_source
 from .describe import Description, describe
@@ -27,9 +27,9 @@ from .generate import DEFAULT_TREE, TREES, Generated, default_test_states, gener
 from .library import CFunction, FunctionLibrary, generate_library, load_library
 from .loader import ExportedController, ExportedMPC, load
 
-__all__ = ["DEFAULT_TREE", "TREES", "CFunction", "ClearanceRowsLibrary", "ClearanceSpec",
-           "Description",
-           "ExportError", "ExportedController", "ExportedMPC", "FunctionLibrary",
-           "Generated", "build", "daqp_source", "default_test_states", "describe",
-           "generate", "generate_clearance", "generate_library", "load", "load_clearance",
+__all__ = ["DEFAULT_TREE", "TREES", "CFunction", "CheckTimes", "ClearanceRowsLibrary",
+           "ClearanceSpec", "Description", "ExportError", "ExportedController",
+           "ExportedMPC", "FunctionLibrary", "Generated", "build", "check_times",
+           "daqp_source", "default_test_states", "describe", "generate",
+           "generate_clearance", "generate_library", "load", "load_clearance",
            "load_library"]

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import re
 import shutil
 import subprocess
+from dataclasses import dataclass
 from pathlib import Path
 
 from .errors import ExportError
@@ -34,3 +36,49 @@ def build(out_dir: str | Path, *, jobs: int = 2, check: bool = False) -> str:
             raise ExportError(f"`{' '.join(cmd)}` failed in {out}:\n"
                               f"{(run.stdout + run.stderr)[-2000:]}")
     return "".join(log)
+
+
+@dataclass(frozen=True)
+class CheckTimes:
+    """What an exported folder's check program measured on its test vectors.
+
+    Times are of the whole C step (data evaluation, presolve, branch and bound), in
+    microseconds, each vector's best of ``repeats`` calls; ``matched`` of ``total``
+    vectors gave the Python controller's status and command (or its optimal cost).
+    """
+
+    repeats: int
+    median_us: float
+    p99_us: float
+    max_us: float
+    matched: int
+    total: int
+
+
+_TIMES = re.compile(r"median ([\d.]+) us, p99 ([\d.]+) us, max ([\d.]+) us")
+_MATCHED = re.compile(r"matched (\d+) of (\d+)")
+
+
+def check_times(out_dir: str | Path, name: str, repeats: int = 1) -> CheckTimes:
+    """Run ``<name>_check testvectors.txt repeats`` in a built folder and read its figures.
+
+    Raises
+    ------
+    ExportError
+        When the folder has no built check program (run :func:`build` first) or the
+        program prints no timing (no test vectors: generate with ``test_cases=``).
+    """
+    out = Path(out_dir)
+    program = out / f"{name}_check"
+    if not program.is_file():
+        raise ExportError(f"{program} not found; run toolbox.export.build({str(out)!r}) "
+                          f"after generate(..., name={name!r})")
+    run = subprocess.run([f"./{program.name}", "testvectors.txt", str(int(repeats))],
+                         cwd=out, capture_output=True, text=True)
+    times, matched = _TIMES.search(run.stdout), _MATCHED.search(run.stdout)
+    if times is None or matched is None:
+        raise ExportError(f"{program} printed no timing (exit {run.returncode}); does "
+                          f"{out / 'testvectors.txt'} hold test vectors?\n"
+                          f"{(run.stdout + run.stderr)[-1000:]}")
+    med, p99, mx = (float(v) for v in times.groups())
+    return CheckTimes(int(repeats), med, p99, mx, *(int(v) for v in matched.groups()))
