@@ -491,3 +491,88 @@ def test_docs_cpp_step_runs_on_recorded_steps(manipulator_export, tmp_path):
         seen.add(mode)
     assert {"nominal", "evasive", "brake"} <= seen, seen
     assert recovered > 0 or not rec.recovery
+
+
+# ---- terminal auxiliaries (HybridSystem.auxiliary(..., terminal=True)) in the export ----
+
+def _boosted_integrator_with_terminal_bound():
+    """x+ = x + u + 0.5 d (|u| <= 1, d a costly boost), terminal w >= |x_N|, w <= 0.5:
+    the terminal auxiliary decides whether the boost is needed."""
+    from toolbox.hybrid import Cost, HybridSystem
+
+    s = HybridSystem("terminal_export")
+    x = s.state("x", 1, lb=-10, ub=10)
+    u = s.input("u", 1, lb=-1, ub=1)
+    d = s.binary("d")
+    s.set_dynamics(x, x + u - 0.5 * d)
+    w = s.auxiliary("w", 1, lb=0, ub=10, terminal=True)
+    s.constraint(w - x, lb=0, terminal=True)
+    s.constraint(w + x, lb=0, terminal=True)
+    s.constraint(w, ub=0.5, terminal=True)
+    return HybridMPC(s, Cost().track(u, 1.0).track(d, 0.3).terminal_track(w, 1e-3),
+                     3, backend="daqp")
+
+
+def test_terminal_auxiliary_exported_matches_python(tmp_path):
+    # x0 = 4 needs the boost (3 unit steps reach only 1 > 0.5); |x0| > 5 is infeasible:
+    # the check program must agree with Python on both, and the loaded library must
+    # give the boost in the first stage where Python does
+    src = build_tools_or_skip()
+    mpc = _boosted_integrator_with_terminal_bound()
+    states = np.linspace(-6.0, 6.0, 49).reshape(-1, 1)
+    export.generate(mpc, tmp_path, "term", daqp_source_path=src, test_states=states)
+    log = export.build(tmp_path, check=True)
+    found = re.search(r"matched (\d+) of (\d+)", log)
+    assert found and found.group(1) == found.group(2) == str(len(states)), log
+    ctrl = export.load(tmp_path)
+    sol = mpc.solve([4.0])
+    assert sol.ok and np.asarray(sol.modes).sum() >= 1   # the boost is used
+    u, modes, cost = ctrl.step([4.0])
+    assert ctrl.status == 0 and _same(u, modes, cost, mpc.first_input(sol),
+                                      np.asarray(sol.modes), sol.cost)
+    # by hand: boosting at all 3 stages and u = -2/3 each to x_3 = 0.5 costs
+    # 3 (2/3)^2 + 0.9 + 1e-3 0.25 = 2.2335833; 2 boosts cost 2.6836, 1 boost 3.3003
+    assert cost == pytest.approx(4 / 3 + 0.9 + 2.5e-4, abs=1e-7)
+    np.testing.assert_allclose(u, [-2 / 3, 1.0], atol=1e-7)   # (u, d) of stage 0
+    assert mpc.solve([4.9]).ok and not mpc.solve([5.1]).ok
+    ctrl.reset()
+    ctrl.step([5.1])
+    assert ctrl.status != 0
+
+
+def test_manipulator_braking_terminal_step_exported_matches_python():
+    # the manipulator's MIQP with the braking terminal row (stage-wise rows, terminal
+    # w and tau) as C, on 4 s of recorded steps of repeated_reach, feasible and not
+    import fcntl
+
+    from problems.manipulator import ControllerConfig
+    from problems.manipulator.controllers import HybridController
+    from problems.manipulator.study.export import record_run
+    from robots import load_robot
+    from robots.human import load_scenario
+    from toolbox.export.daqp_source import cache_dir
+
+    src = build_tools_or_skip()
+    robot, cfg = load_robot("yumi_left"), ControllerConfig(braking_terminal=True)
+    rec, _ = record_run(robot, load_scenario("repeated_reach"), cfg, t_max=4.0)
+    mpc = HybridController(robot, cfg).mpc
+    statuses = {mpc.solve(x0, p, previous=prev).ok for x0, p, prev in rec.step}
+    assert statuses == {True, False}, "the recording should hold both kinds of step"
+    out = cache_dir() / "tests" / "manipulator-braking-step-v1"
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out.parent / "manipulator-braking-step.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        export.generate(mpc, out, "brk", daqp_source_path=src, params=rec.step[0][1],
+                        test_cases=rec.step)
+        export.build(out)
+        t = export.check_times(out, "brk")
+    assert t.matched == t.total == len(rec.step)
+
+
+def test_manipulator_export_refuses_per_stage_rows(tmp_path):
+    from problems.manipulator import ControllerConfig
+    from problems.manipulator.study.export import export_manipulator
+
+    for option in ("stagewise_swept", "braking_terminal"):
+        with pytest.raises(export.ExportError, match=f"{option}=True is not exported"):
+            export_manipulator(tmp_path, cfg=ControllerConfig(**{option: True}))

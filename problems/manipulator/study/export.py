@@ -195,7 +195,8 @@ def export_manipulator(out_dir, robot=None, cfg: ControllerConfig | None = None,
     robot : robots.Robot, optional
         Default YuMi-left (4 base joints).
     cfg : ControllerConfig, optional
-        Paper defaults; ``stagewise_swept`` is not exported (per-stage H).
+        Paper defaults; ``stagewise_swept`` and ``braking_terminal`` are not exported
+        (per-stage H): an :class:`~toolbox.export.ExportError` says so.
     scenario : optional
         Scenario of the recorded closed loop that gives the test vectors (default
         ``paper``).
@@ -224,9 +225,14 @@ def export_manipulator(out_dir, robot=None, cfg: ControllerConfig | None = None,
 
     robot = robot or load_robot("yumi_left")
     cfg = cfg or ControllerConfig()
-    if cfg.stagewise_swept:
-        raise cexport.ExportError("stagewise_swept=True is not exported (per-stage H); "
-                                 "export with the paper's single swept volume")
+    if cfg.stagewise_swept or cfg.braking_terminal:
+        option = "stagewise_swept" if cfg.stagewise_swept else "braking_terminal"
+        implied = "" if cfg.stagewise_swept else " (braking_terminal implies stagewise_swept)"
+        raise cexport.ExportError(
+            f"{option}=True is not exported: the exported safety rows have one H for all "
+            f"stages (the paper's single swept volume), and {option} needs one per stage"
+            f"{implied}; export with {option}=false, or export the MIQP step alone with "
+            f"toolbox.export.generate(HybridController(robot, cfg).mpc, ...)")
     out = Path(out_dir)
     if recording is None:
         recording, _ = record_run(robot, scenario or load_scenario("paper"), cfg, t_max)
