@@ -1,9 +1,15 @@
-"""The closed-loop audit's cost per step: batched human state (one call per step) against
-the one-instant-at-a-time reference, on the same recorded steps, in the same process.
+"""The closed-loop audit's cost per step, on the same recorded steps, in the same process:
+
+* ``reference``: one call of the human model and one distance evaluation per instant
+  (``audit.true_distance_reference``);
+* ``per instant``: one call of the human model for the step's instants, one generated
+  distance evaluation per instant (the audit until 2026-12-17);
+* ``batched``: the audit now, one human call and one generated function mapped over the
+  instants (kinematics and distances).
 
     python benchmarks/audit_speed.py [--t-max 10] [--repeat 3]
 
-Prints the median time per step of each (ms), their ratio and the machine's load.
+Prints the median time per step of each (ms), their ratios and the machine's load.
 """
 
 from __future__ import annotations
@@ -17,7 +23,13 @@ import numpy as np
 
 from problems.manipulator import ControllerConfig
 from problems.manipulator.study import run
-from problems.manipulator.study.audit import true_distance, true_distance_reference
+from problems.manipulator.study.audit import (
+    SUBSTEPS,
+    _distances,
+    _state_at,
+    true_distance,
+    true_distance_reference,
+)
 from robots import load_robot
 from robots.human import load_scenario
 
@@ -30,6 +42,18 @@ def _per_step(fn, steps, repeat: int) -> np.ndarray:
             fn(*args)
             out.append(time.perf_counter() - t0)
     return np.array(out) * 1e3
+
+
+def per_instant(robot, q0, qd0, u, human_at, t, Ts, human0) -> float:
+    """The audit until 2026-12-17: the human batched, the distances instant by instant."""
+    taus = Ts * np.arange(SUBSTEPS + 1) / SUBSTEPS
+    batch = human_at(t + taus)
+    best = np.inf
+    for i, tau in enumerate(taus):
+        q, _ = _state_at(q0, qd0, u, float(tau))
+        h = human0 if i == 0 else batch.at(i)
+        best = min(best, float(_distances(robot, q, h)[1].distance.min()))
+    return best
 
 
 def main() -> None:
@@ -49,9 +73,16 @@ def main() -> None:
     ref = _per_step(lambda q, qd, u, t, h: true_distance_reference(yumi, q, qd, u,
                                                                    paper.state, t, Ts),
                     rows, a.repeat)
-    print(f"{len(rows)} steps x {a.repeat}; load average {os.getloadavg()[0]:.2f}")
-    print(f"audit per step, median ms: batched {np.median(fast):.3f}, reference "
-          f"{np.median(ref):.3f}, ratio {np.median(fast) / np.median(ref):.2f}")
+    mid = _per_step(lambda q, qd, u, t, h: per_instant(yumi, q, qd, u, paper.state, t, Ts, h),
+                    rows, a.repeat)
+    same = max(abs(true_distance(yumi, *r[:3], paper.state, r[3], Ts, r[4]) -
+                   per_instant(yumi, *r[:3], paper.state, r[3], Ts, r[4])) for r in rows)
+    print(f"{len(rows)} steps x {a.repeat}; load average {os.getloadavg()[0]:.2f}; "
+          f"largest difference batched - per instant {same:.1e} m")
+    print(f"audit per step, median ms: reference {np.median(ref):.3f}, per instant "
+          f"{np.median(mid):.3f}, batched {np.median(fast):.3f}; batched / per instant "
+          f"{np.median(fast) / np.median(mid):.2f}, batched / reference "
+          f"{np.median(fast) / np.median(ref):.2f}")
 
 
 if __name__ == "__main__":

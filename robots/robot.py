@@ -245,18 +245,28 @@ class Robot:
         return self._capsule_function
 
 
+def snapshot_points(robot: Robot) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """``(q, P, J)``: SX of the snapshot's points (columns: the capsules' start points,
+    their end points, the end effector; m) and their Jacobians, in the snapshot's own
+    expressions, so that a function of ``P`` alone gives the snapshot's numbers bit for
+    bit (the audit evaluates positions only, many instants at once)."""
+    kin = robot.casadi_kinematics()
+    caps = robot.capsules
+    frames = [c.frame_id for c in caps] * 2 + [robot.ee_frame_id]
+    pts = np.array([c.p0 for c in caps] + [c.p1 for c in caps] + [np.zeros(3)])
+    fun = kin.points("snapshot", frames, pts.reshape(-1, 3))
+    P, J = fun(kin.q)
+    return kin.q, P, J
+
+
 class _SnapshotFunction:
     """Buffered CasADi evaluation of capsule ends, their Jacobians and the end effector."""
 
     def __init__(self, robot: Robot) -> None:
-        kin = robot.casadi_kinematics()
         caps = robot.capsules
-        frames = [c.frame_id for c in caps] * 2 + [robot.ee_frame_id]
-        pts = np.array([c.p0 for c in caps] + [c.p1 for c in caps] + [np.zeros(3)])
-        fun = kin.points("snapshot", frames, pts.reshape(-1, 3))
-        P, J = fun(kin.q)
-        flat = ca.Function(f"{robot.name}_snapshot", [kin.q], [ca.densify(ca.vertcat(ca.vec(P),
-                                                                           ca.vec(J)))])
+        q, P, J = snapshot_points(robot)
+        flat = ca.Function(f"{robot.name}_snapshot", [q], [ca.densify(ca.vertcat(ca.vec(P),
+                                                                      ca.vec(J)))])
         self.nc, self.n = len(caps), robot.n
         self.radii = np.array([c.radius for c in caps])
         self._q = np.zeros(robot.n)

@@ -11,6 +11,7 @@ from problems.manipulator.study import run
 from problems.manipulator.study.audit import true_distance, true_distance_reference
 from robots.errors import ScenarioError
 from robots.human.warp import warp
+from toolbox.geometry import pairwise_capsule_distance
 
 
 def test_batched_human_state_is_the_state_of_each_instant(paper):
@@ -35,11 +36,28 @@ def test_batched_true_distance_equals_the_reference_on_a_run(yumi, paper, speed)
     metrics, log = run(yumi, paper, "hybrid", ControllerConfig(), t_max=4.0)
     human = warp(paper, speed=speed)
     Ts = metrics["Ts"]
-    gaps = []
+    gaps, independent = [], []
     for k, t in enumerate(log.t):
         q, qd, u = np.asarray(log.q[k]), np.asarray(log.qd[k]), np.asarray(log.u[k])
         fast = true_distance(yumi, q, qd, u, human.state, t, Ts, human.state(t))
         ref = true_distance_reference(yumi, q, qd, u, human.state, t, Ts)
         gaps.append(abs(fast - ref))
+        if k % 10 == 0:
+            independent.append(abs(fast - _pinocchio_numpy_distance(yumi, q, qd, u, human,
+                                                                    t, Ts)))
     assert max(gaps) < 1e-12
+    assert max(independent) < 1e-9            # Pinocchio and numpy, no generated code
     assert min(log.distance) < 0.3            # the hand did come close
+
+
+def _pinocchio_numpy_distance(robot, q0, qd0, u, human, t, Ts, substeps=5):
+    """The audit's smallest distance from Pinocchio's kinematics and the numpy capsule
+    distances, one instant at a time (shares no generated code with the audit)."""
+    best = np.inf
+    for i in range(substeps + 1):
+        tau = Ts * i / substeps
+        P0, P1, R = robot.capsule_endpoints(q0 + tau * qd0 + 0.5 * tau ** 2 * u)
+        h = human.state(t + tau)
+        best = min(best, float(pairwise_capsule_distance(P0, P1, R, h.P0, h.P1,
+                                                         h.radii).distance.min()))
+    return best

@@ -7,7 +7,11 @@ from .capsules import (
     point_segment_distance,
     segment_closest_points,
 )
-from .compiled import PairwiseCapsuleDistance, fast_pairwise_capsule_distance
+from .compiled import (
+    PairwiseCapsuleDistance,
+    axis_distances_sx,
+    fast_pairwise_capsule_distance,
+)
 from .swept import SweptCapsules, reach_bound, swept_capsules
 
 __all__ = [
@@ -15,6 +19,7 @@ __all__ = [
     "capsule_distance",
     "pairwise_capsule_distance",
     "PairwiseCapsuleDistance",
+    "axis_distances_sx",
     "fast_pairwise_capsule_distance",
     "point_segment_distance",
     "segment_closest_points",

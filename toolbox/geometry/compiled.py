@@ -117,6 +117,17 @@ def segment_distance_sx(a0, a1, b0, b1):
     return ca.norm_2(pb - pa), s, t, _normal(pa, pb, a0, a1, b0, b1)
 
 
+def axis_distances_sx(A, B):
+    """SX axis distances of every pair of segments, ``(na nb,)`` with ``i`` major: ``A``
+    (6, na) and ``B`` (6, nb) hold the segments as columns (start point, end point; m).
+    The same expressions as :class:`PairwiseCapsuleDistance`'s distances (a function of
+    them alone gives its numbers bit for bit): for a caller that needs only the smallest
+    distance, many instants at once."""
+    na, nb = A.shape[1], B.shape[1]
+    return ca.vertcat(*[segment_distance_sx(A[:3, i], A[3:, i], B[:3, j], B[3:, j])[0]
+                        for i in range(na) for j in range(nb)])
+
+
 _CACHE: dict[tuple[int, int], PairwiseCapsuleDistance] = {}
 
 

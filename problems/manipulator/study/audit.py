@@ -25,11 +25,14 @@ Of several contact instants within one step the largest speeds and energy are ke
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 
-from toolbox.geometry import fast_pairwise_capsule_distance
+from robots.robot import snapshot_points
+from toolbox.geometry import axis_distances_sx, fast_pairwise_capsule_distance
 
 __all__ = ["SUBSTEPS", "REST_SPEED_MPS", "BODY_REGION_MASS_KG", "DEFAULT_MOVING_MASS_KG",
            "Contact", "distance_at", "true_distance", "true_distance_reference", "robot_speed",
@@ -97,12 +100,56 @@ def true_distance(robot, q0, qd0, u, human_at, t: float, Ts: float, human0=None)
     batch = _batched(human_at, t + taus)
     if batch is None:
         return true_distance_reference(robot, q0, qd0, u, human_at, t, Ts)
-    best = np.inf
-    for i, tau in enumerate(taus):
-        q, _ = _state_at(q0, qd0, u, float(tau))
-        h = human0 if i == 0 and human0 is not None else batch.at(i)
-        best = min(best, float(_distances(robot, q, h)[1].distance.min()))
-    return best
+    P0, P1 = batch.P0.copy(), batch.P1.copy()
+    if human0 is not None:
+        P0[0], P1[0] = human0.P0, human0.P1
+    Q = np.stack([_state_at(q0, qd0, u, float(tau))[0] for tau in taus])
+    axis = _instants_function(robot, P0.shape[1])(Q, P0, P1)
+    radii = np.array([c.radius for c in robot.capsules])
+    return float(min((axis[i] - radii[:, None] - batch.radii[None, :]).min()
+                     for i in range(len(taus))))
+
+
+class _InstantsAudit:
+    """The axis distances of every robot-human capsule pair at the SUBSTEPS + 1 instants
+    of one sample interval, in one buffered call of a generated CasADi function (the
+    robot's snapshot kinematics and the pairwise distances, mapped over the instants):
+    the numbers of :func:`_distances` bit for bit, without its per-instant overhead."""
+
+    def __init__(self, robot, n_human: int) -> None:
+        q, P, _ = snapshot_points(robot)
+        nc, k = len(robot.capsules), SUBSTEPS + 1
+        A = ca.vertcat(P[:, :nc], P[:, nc:2 * nc])           # columns (start; end)
+        B = ca.SX.sym("B", 6, n_human)
+        one = ca.Function("audit_instant", [q, B], [axis_distances_sx(A, B)])
+        fun = one.map(k)
+        self.nc, self.nh, self.k = nc, n_human, k
+        self._Q = np.zeros((k, robot.n))                       # column-major (n, k)
+        self._B = np.zeros((k, n_human, 6))                    # (6, nh k)
+        self._out = np.zeros((k, nc, n_human))                 # (nc nh, k)
+        self._fun = fun
+        self._buf, self._trigger = fun.buffer()
+        self._buf.set_arg(0, memoryview(self._Q.reshape(-1)))
+        self._buf.set_arg(1, memoryview(self._B.reshape(-1)))
+        self._buf.set_res(0, memoryview(self._out.reshape(-1)))
+
+    def __call__(self, Q: np.ndarray, P0: np.ndarray, P1: np.ndarray) -> np.ndarray:
+        """Axis distances (k, nc, nh), m, for joint positions Q (k, n) and the human's
+        capsule axes P0, P1 (k, nh, 3)."""
+        self._Q[:] = Q
+        self._B[..., :3], self._B[..., 3:] = P0, P1
+        self._trigger()
+        return self._out
+
+
+_AUDITS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _instants_function(robot, n_human: int) -> _InstantsAudit:
+    per_robot = _AUDITS.setdefault(robot, {})
+    if n_human not in per_robot:
+        per_robot[n_human] = _InstantsAudit(robot, n_human)
+    return per_robot[n_human]
 
 
 def _batched(human_at, times: np.ndarray):
