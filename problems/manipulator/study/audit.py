@@ -106,8 +106,7 @@ def true_distance(robot, q0, qd0, u, human_at, t: float, Ts: float, human0=None)
     Q = np.stack([_state_at(q0, qd0, u, float(tau))[0] for tau in taus])
     axis = _instants_function(robot, P0.shape[1])(Q, P0, P1)
     radii = np.array([c.radius for c in robot.capsules])
-    return float(min((axis[i] - radii[:, None] - batch.radii[None, :]).min()
-                     for i in range(len(taus))))
+    return float((axis - radii[None, :, None] - batch.radii[None, None, :]).min())
 
 
 class _InstantsAudit:
