@@ -62,6 +62,11 @@ NOT_RUN = {
         "200-run sweep of short episodes and docs/safety.md a 2-run one",
     "hmpc sweep manipulator --runs 1000": "1000 full runs (hours on 2 cores)",
     "hmpc sweep manipulator ...": "elides the options of the sweep above it",
+    "dask scheduler": "starts a long-lived server (the cluster recipe); tests/test_sweep.py "
+                      "runs a sweep on a scheduler it starts and stops",
+    "dask worker": "a long-lived worker of that recipe's scheduler",
+    "hmpc sweep manipulator --runs 6 --controllers nominal,ssm": "needs the recipe's "
+                                                                 "scheduler and workers",
     "hmpc sweep manipulator --runs 100": "100 runs (minutes); the 2-run sweep of "
                                          "docs/safety.md runs the same code",
     "for f in 1 1.5 2 3; do": "a shell loop over four 100-run sweeps (minutes each)",
