@@ -1,6 +1,7 @@
 """Monte Carlo sweeps on dask: 200 runs without contact, kill and resume, the report."""
 
 import json
+import logging
 import os
 import re
 import signal
@@ -190,6 +191,7 @@ def test_the_sweep_command_is_registered_as_an_entry_point():
 def test_sweep_on_an_existing_scheduler(tmp_path):
     from distributed import LocalCluster
 
+    levels = {n: logging.getLogger(n).level for n in ("problems", "toolbox")}
     with LocalCluster(n_workers=1, processes=False, dashboard_address=":0") as cluster:
         code = sweep_command(["manipulator", "--runs", "2", "--controllers", "one_step,ssm",
                               "--scheduler", cluster.scheduler_address, "--out",
@@ -198,6 +200,43 @@ def test_sweep_on_an_existing_scheduler(tmp_path):
     assert code == 0
     assert sorted(_records(tmp_path / "s")) == [record_name(i, c) for i in range(2)
                                                 for c in ("one_step", "ssm")]
+    # the worker ran its tasks in threads of this process: the loggers are ours again
+    assert {n: logging.getLogger(n).level for n in levels} == levels
+
+
+def test_overlapping_tasks_give_the_loggers_back():
+    # task A starts, task B starts, A ends, B ends (threads of one worker): quiet while
+    # either runs, the caller's levels after both (a save/restore per task left them at
+    # ERROR: B saved A's ERROR and restored it last)
+    import threading
+
+    from problems.manipulator.study.sweep import _quiet_loggers
+
+    names = ("problems", "toolbox")
+    before = {n: logging.getLogger(n).level for n in names}
+    a_in, b_in, a_out = threading.Event(), threading.Event(), threading.Event()
+    seen = []
+
+    def task_a():
+        with _quiet_loggers():
+            a_in.set()
+            b_in.wait(5)
+        a_out.set()
+
+    def task_b():
+        a_in.wait(5)
+        with _quiet_loggers():
+            b_in.set()
+            a_out.wait(5)
+            seen.append({n: logging.getLogger(n).level for n in names})
+
+    threads = [threading.Thread(target=task_a), threading.Thread(target=task_b)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(10)
+    assert seen == [{n: logging.ERROR for n in names}]
+    assert {n: logging.getLogger(n).level for n in names} == before
 
 
 def test_quiet_sweep_prints_no_dask_chatter(tmp_path):

@@ -45,10 +45,12 @@ At the end (or alone with ``--report-only``) the aggregate report is written:
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import logging
 import os
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -144,15 +146,34 @@ def sweep_task(settings: dict, run: int, controllers: list[str]) -> list[dict]:
     ``fault_spec`` and ``robot_choice``.  Runs on a worker (one scenario built for all the
     controllers); deterministic for given settings.
     """
-    quiet = {name: logging.getLogger(name) for name in ("problems", "toolbox")}
-    levels = {name: log.level for name, log in quiet.items()}
-    for log in quiet.values():              # fault details are in the record, not the log
-        log.setLevel(logging.ERROR)
-    try:
+    with _quiet_loggers():                  # fault details are in the record, not the log
         return _sweep_records(settings, run, controllers)
-    finally:                                # an in-process caller keeps its own levels
-        for name, log in quiet.items():
-            log.setLevel(levels[name])
+
+
+_QUIET_LOCK = threading.Lock()
+_QUIET = {"depth": 0, "levels": {}}
+
+
+@contextlib.contextmanager
+def _quiet_loggers():
+    """The problems/toolbox loggers at ERROR while any task of this process runs, their
+    own levels back when the last one ends (tasks may run in threads of one worker, or in
+    the caller's process: a save and restore per task would race and leave them quiet)."""
+    names = ("problems", "toolbox")
+    with _QUIET_LOCK:
+        if _QUIET["depth"] == 0:
+            _QUIET["levels"] = {n: logging.getLogger(n).level for n in names}
+            for n in names:
+                logging.getLogger(n).setLevel(logging.ERROR)
+        _QUIET["depth"] += 1
+    try:
+        yield
+    finally:
+        with _QUIET_LOCK:
+            _QUIET["depth"] -= 1
+            if _QUIET["depth"] == 0:
+                for n, level in _QUIET["levels"].items():
+                    logging.getLogger(n).setLevel(level)
 
 
 def _sweep_records(settings: dict, run: int, controllers: list[str]) -> list[dict]:
