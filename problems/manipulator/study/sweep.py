@@ -150,6 +150,15 @@ def sweep_task(settings: dict, run: int, controllers: list[str]) -> list[dict]:
         return _sweep_records(settings, run, controllers)
 
 
+def _task_by_reference():
+    """:func:`sweep_task` from its importable module, also when this file runs as
+    ``python -m ...sweep`` (``__main__``): dask then pickles it by reference, as the
+    workers import it, not by value with this module's globals (a lock among them)."""
+    from problems.manipulator.study import sweep as module
+
+    return module.sweep_task
+
+
 _QUIET_LOCK = threading.Lock()
 _QUIET = {"depth": 0, "levels": {}}
 
@@ -334,7 +343,7 @@ def sweep(settings: dict, out: Path, scheduler: str | None = None, workers: int 
     client, cluster = _client(scheduler, workers, host)
     t0 = time.perf_counter()
     try:
-        futures = {client.submit(sweep_task, settings, i, cs, pure=False,
+        futures = {client.submit(_task_by_reference(), settings, i, cs, pure=False,
                                  key=f"sweep-{settings['seed']}-{i}-{os.getpid()}"): cs
                    for i, cs in todo}
         for fut in as_completed(futures):
