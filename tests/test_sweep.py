@@ -210,7 +210,7 @@ def test_overlapping_tasks_give_the_loggers_back():
     # ERROR: B saved A's ERROR and restored it last)
     import threading
 
-    from problems.manipulator.study.sweep import _quiet_loggers
+    from problems.manipulator.study.output import quiet_loggers
 
     names = ("problems", "toolbox")
     before = {n: logging.getLogger(n).level for n in names}
@@ -218,14 +218,14 @@ def test_overlapping_tasks_give_the_loggers_back():
     seen = []
 
     def task_a():
-        with _quiet_loggers():
+        with quiet_loggers(*names):
             a_in.set()
             b_in.wait(5)
         a_out.set()
 
     def task_b():
         a_in.wait(5)
-        with _quiet_loggers():
+        with quiet_loggers(*names):
             b_in.set()
             a_out.wait(5)
             seen.append({n: logging.getLogger(n).level for n in names})

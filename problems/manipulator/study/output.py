@@ -18,6 +18,7 @@ import json
 import logging
 import shutil
 import sys
+import threading
 from pathlib import Path
 
 from toolbox.errors import ModelError
@@ -116,3 +117,32 @@ def events_to_file(path: str | Path, stream=None):
             lg.removeHandler(console)
             lg.propagate, lg.level = propagate, level
         handler.close()
+
+
+_QUIET_LOCK = threading.Lock()
+_QUIET: dict[tuple[str, ...], dict] = {}     # names -> {"depth", "levels"}
+
+
+@contextlib.contextmanager
+def quiet_loggers(*names: str):
+    """The loggers ``names`` at ERROR while any block of this process is inside, their
+    own levels back when the last one leaves: the sweep's tasks may run in threads of one
+    worker, or in the caller's process, where a save and restore per task would race and
+    leave them quiet.  (The lock lives here, in an importable module: a task pickled by
+    value from ``python -m ...sweep`` refers to this function by reference.)"""
+    key = tuple(names)
+    with _QUIET_LOCK:
+        state = _QUIET.setdefault(key, {"depth": 0, "levels": {}})
+        if state["depth"] == 0:
+            state["levels"] = {n: logging.getLogger(n).level for n in names}
+            for n in names:
+                logging.getLogger(n).setLevel(logging.ERROR)
+        state["depth"] += 1
+    try:
+        yield
+    finally:
+        with _QUIET_LOCK:
+            state["depth"] -= 1
+            if state["depth"] == 0:
+                for n, level in state["levels"].items():
+                    logging.getLogger(n).setLevel(level)

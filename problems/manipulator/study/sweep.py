@@ -45,12 +45,10 @@ At the end (or alone with ``--report-only``) the aggregate report is written:
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import logging
 import os
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -60,6 +58,7 @@ from toolbox.errors import HybridError, ModelError
 
 from ..controllers import check_controller_names
 from .options import LOOPBACK, check_host, controller_config, parse_settings, robot_help
+from .output import quiet_loggers
 from .records import is_record, record_name, write_atomic
 
 __all__ = ["SETTINGS_VERSION", "sweep", "sweep_command", "sweep_task", "scenario_for_run",
@@ -146,43 +145,10 @@ def sweep_task(settings: dict, run: int, controllers: list[str]) -> list[dict]:
     ``fault_spec`` and ``robot_choice``.  Runs on a worker (one scenario built for all the
     controllers); deterministic for given settings.
     """
-    with _quiet_loggers():                  # fault details are in the record, not the log
+    with quiet_loggers("problems", "toolbox"):   # fault details are in the record
         return _sweep_records(settings, run, controllers)
 
 
-def _task_by_reference():
-    """:func:`sweep_task` from its importable module, also when this file runs as
-    ``python -m ...sweep`` (``__main__``): dask then pickles it by reference, as the
-    workers import it, not by value with this module's globals (a lock among them)."""
-    from problems.manipulator.study import sweep as module
-
-    return module.sweep_task
-
-
-_QUIET_LOCK = threading.Lock()
-_QUIET = {"depth": 0, "levels": {}}
-
-
-@contextlib.contextmanager
-def _quiet_loggers():
-    """The problems/toolbox loggers at ERROR while any task of this process runs, their
-    own levels back when the last one ends (tasks may run in threads of one worker, or in
-    the caller's process: a save and restore per task would race and leave them quiet)."""
-    names = ("problems", "toolbox")
-    with _QUIET_LOCK:
-        if _QUIET["depth"] == 0:
-            _QUIET["levels"] = {n: logging.getLogger(n).level for n in names}
-            for n in names:
-                logging.getLogger(n).setLevel(logging.ERROR)
-        _QUIET["depth"] += 1
-    try:
-        yield
-    finally:
-        with _QUIET_LOCK:
-            _QUIET["depth"] -= 1
-            if _QUIET["depth"] == 0:
-                for n, level in _QUIET["levels"].items():
-                    logging.getLogger(n).setLevel(level)
 
 
 def _sweep_records(settings: dict, run: int, controllers: list[str]) -> list[dict]:
@@ -343,7 +309,7 @@ def sweep(settings: dict, out: Path, scheduler: str | None = None, workers: int 
     client, cluster = _client(scheduler, workers, host)
     t0 = time.perf_counter()
     try:
-        futures = {client.submit(_task_by_reference(), settings, i, cs, pure=False,
+        futures = {client.submit(sweep_task, settings, i, cs, pure=False,
                                  key=f"sweep-{settings['seed']}-{i}-{os.getpid()}"): cs
                    for i, cs in todo}
         for fut in as_completed(futures):
