@@ -34,7 +34,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 #: the tests run against each mutation
-TESTS = ("tests/test_faults.py", "tests/test_audit.py", "tests/test_safety_rows.py",
+TESTS = ("tests/test_faults.py", "tests/test_audit.py", "tests/test_fast_audit.py",
+         "tests/test_safety_rows.py",
          "tests/test_manipulator.py", "tests/test_bad_inputs.py", "tests/test_validation.py")
 
 
