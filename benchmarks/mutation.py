@@ -139,8 +139,8 @@ MUTATIONS = (
              "if False:", "a jumping measurement is not logged", safety=False),
     # --- the audit (the instrument every safety test reads)
     Mutation("audit_one_instant", M + "study/audit.py",
-             "    return float((axis - radii[None, :, None]",
-             "    return float((axis[:1] - radii[None, :, None]",
+             "    return float((axis - audit.radii[None, :, None]",
+             "    return float((axis[:1] - audit.radii[None, :, None]",
              "distances checked at the start of each step only"),
     Mutation("audit_rest_threshold", M + "study/audit.py", "REST_SPEED_MPS = 0.01",
              "REST_SPEED_MPS = 1.0", "a moving arm counted as at rest"),

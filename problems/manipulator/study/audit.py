@@ -104,9 +104,9 @@ def true_distance(robot, q0, qd0, u, human_at, t: float, Ts: float, human0=None)
     if human0 is not None:
         P0[0], P1[0] = human0.P0, human0.P1
     Q = np.stack([_state_at(q0, qd0, u, float(tau))[0] for tau in taus])
-    axis = _instants_function(robot, P0.shape[1])(Q, P0, P1)
-    radii = np.array([c.radius for c in robot.capsules])
-    return float((axis - radii[None, :, None] - batch.radii[None, None, :]).min())
+    audit = _instants_function(robot, P0.shape[1])
+    axis = audit(Q, P0, P1)
+    return float((axis - audit.radii[None, :, None] - batch.radii[None, None, :]).min())
 
 
 class _InstantsAudit:
@@ -122,7 +122,7 @@ class _InstantsAudit:
         B = ca.SX.sym("B", 6, n_human)
         one = ca.Function("audit_instant", [q, B], [axis_distances_sx(A, B)])
         fun = one.map(k)
-        self.nc, self.nh, self.k = nc, n_human, k
+        self.radii = np.array([c.radius for c in robot.capsules])     # m
         self._Q = np.zeros((k, robot.n))                       # column-major (n, k)
         self._B = np.zeros((k, n_human, 6))                    # (6, nh k)
         self._out = np.zeros((k, nc, n_human))                 # (nc nh, k)

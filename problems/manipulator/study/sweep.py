@@ -149,8 +149,6 @@ def sweep_task(settings: dict, run: int, controllers: list[str]) -> list[dict]:
         return _sweep_records(settings, run, controllers)
 
 
-
-
 def _sweep_records(settings: dict, run: int, controllers: list[str]) -> list[dict]:
     from ..config import ControllerConfig
     from .faults import FaultSpec
