@@ -576,3 +576,30 @@ def test_manipulator_export_refuses_per_stage_rows(tmp_path):
     for option in ("stagewise_swept", "braking_terminal"):
         with pytest.raises(export.ExportError, match=f"{option}=True is not exported"):
             export_manipulator(tmp_path, cfg=ControllerConfig(**{option: True}))
+
+
+def test_daqp_download_builds_only_daqp_from_source_and_fails_once(tmp_path, monkeypatch):
+    """``--no-binary :all:`` made pip build Cython from source for the sdist's metadata,
+    past the 300 s time-out on a fresh machine, once per test that asked: the command
+    asks only DAQP as source, and a failed download is reported again without a retry."""
+    import importlib
+    import subprocess
+
+    module = importlib.import_module("toolbox.export.daqp_source")
+
+    calls = []
+
+    def failing_run(cmd, **kwargs):
+        calls.append(cmd)
+        return subprocess.CompletedProcess(cmd, 1, "", "no network")
+
+    monkeypatch.setenv("HMPC_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr(module.subprocess, "run", failing_run)
+    monkeypatch.setattr(module, "_FAILED_DOWNLOADS", {})
+    for _ in range(3):
+        with pytest.raises(export.ExportError, match="no network"):
+            export.daqp_source()
+    assert len(calls) == 1
+    cmd = calls[0]
+    assert cmd[cmd.index("--no-binary") + 1] == "daqp"
+    assert ":all:" not in cmd

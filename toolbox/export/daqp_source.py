@@ -2,8 +2,10 @@
 
 The repository holds none of DAQP's code.  :func:`daqp_source` returns a folder with
 ``include/`` and ``src/`` (DAQP's ``csrc``), either the one given, or the sdist of
-``daqp==0.11.*`` fetched once with ``pip download --no-binary :all:`` into
-``~/.cache/hmpc/`` and unpacked there.
+``daqp==0.11.*`` fetched once with ``pip download --no-binary daqp`` into
+``~/.cache/hmpc/`` and unpacked there.  Only DAQP itself is asked for as source: with
+``--no-binary :all:`` pip would also build the sdist's build requirements (Cython) from
+source to read its metadata, minutes on a fresh machine, past the download's time-out.
 """
 
 from __future__ import annotations
@@ -18,6 +20,10 @@ from .errors import ExportError
 
 #: The DAQP release the export is written for (the sdist's ``csrc`` layout and API).
 DAQP_SPEC = "daqp==0.11.*"
+
+#: cache folder -> the error of a download that failed in this process (not retried: a
+#: failing ``pip download`` can take its whole time-out, and callers ask again and again)
+_FAILED_DOWNLOADS: dict[Path, ExportError] = {}
 
 
 def cache_dir() -> Path:
@@ -67,18 +73,24 @@ def daqp_source(path: str | os.PathLike | None = None, *, download: bool = True)
         return _unpack(sdist)
     if not download:
         raise ExportError(f"no cached DAQP source in {root}; run `pip download --no-deps "
-                          f"--no-binary :all: '{DAQP_SPEC}' -d {root}` or pass daqp_source=")
+                          f"--no-binary daqp '{DAQP_SPEC}' -d {root}` or pass daqp_source=")
+    if root in _FAILED_DOWNLOADS:
+        raise _FAILED_DOWNLOADS[root]
     root.mkdir(parents=True, exist_ok=True)
-    cmd = [sys.executable, "-m", "pip", "download", "--no-deps", "--no-binary", ":all:",
+    cmd = [sys.executable, "-m", "pip", "download", "--no-deps", "--no-binary", "daqp",
            "--retries", "1", "--timeout", "20", DAQP_SPEC, "-d", str(root)]
     try:
         run = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     except (OSError, subprocess.TimeoutExpired) as err:
-        raise ExportError(f"could not run pip to fetch DAQP ({err}); pass daqp_source=") from err
+        _FAILED_DOWNLOADS[root] = ExportError(
+            f"could not run pip to fetch DAQP ({err}); pass daqp_source=")
+        raise _FAILED_DOWNLOADS[root] from err
     sdists = sorted(root.glob("daqp-0.11*.tar.gz"), reverse=True)
     if run.returncode != 0 or not sdists:
-        raise ExportError(f"`{' '.join(cmd)}` failed: {run.stderr.strip()[-400:]}; "
-                          "download the sdist by hand and pass daqp_source=")
+        _FAILED_DOWNLOADS[root] = ExportError(
+            f"`{' '.join(cmd)}` failed: {run.stderr.strip()[-400:]}; "
+            "download the sdist by hand and pass daqp_source=")
+        raise _FAILED_DOWNLOADS[root]
     return _unpack(sdists[0])
 
 
