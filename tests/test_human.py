@@ -270,3 +270,13 @@ def test_random_scenarios_are_reproducible_and_fit_tight_bounds():
     sc = random_scenario(5, bounds=tight)
     s = sc.state(np.arange(0.0, sc.duration, 0.01))
     assert np.linalg.norm(s.V1, axis=-1).max() <= 1.2
+
+
+def test_random_reach_targets_are_checked_as_written():
+    """Seed 2202 drew a reach target inside the range of motion that its rounding to
+    0.1 mm took out of it (shoulder abduction -0.50003 rad): the scenario did not build
+    and run 202 of the seed-2000 sweep failed.  Targets are checked as written."""
+    from robots.human.random_motion import random_scenario
+
+    sc = random_scenario(2202, duration=12.0)
+    assert sc.spec["arms"]["left"], "the reach that failed is in the script"

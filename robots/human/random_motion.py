@@ -84,12 +84,14 @@ def _visit(rng: np.random.Generator, sc: _Script, model: HumanModel, workspace: 
         side = "right" if rng.random() < 0.5 else "left"
         target = None
         for _try in range(30):
-            cand = rng.uniform(lo, hi)
+            # checked as written into the script (rounded to 0.1 mm): a candidate at the
+            # edge of the range of motion can leave it by the rounding alone
+            cand = [round(float(v), 4) for v in rng.uniform(lo, hi)]
             try:
-                model.arm_angles_for_target(body, side, cand)
+                model.arm_angles_for_target(body, side, np.array(cand))
             except ScenarioError:
                 continue
-            target = [round(float(v), 4) for v in cand]
+            target = cand
             break
         if target is None:
             continue
