@@ -4,7 +4,11 @@
   installed (or whose licence refuses to solve) is skipped with the reason;
 * the ``gurobi`` marker — tests that need gurobipy and a working licence;
 * the pytest header lists which backends run and why the others do not;
-* ``yumi`` and ``paper`` — the default robot and the paper's scenario, per module.
+* ``yumi`` and ``paper`` — the default robot and the paper's scenario, per module;
+* before anything else, the compiled backend ``cbnb`` is prepared: DAQP's C sources are
+  fetched once per machine (``pip download``, about 16 s) and the library built, so that
+  a fresh machine runs the cbnb and compiled-path tests instead of skipping them (the
+  backend itself never downloads at solve time).
 """
 
 from __future__ import annotations
@@ -12,12 +16,23 @@ from __future__ import annotations
 import pytest
 
 from tests.backend_kinds import milp_only
-from toolbox.backends import BACKENDS, backend_status
+from toolbox.backends import BACKENDS, backend_status, native
+from toolbox.errors import BackendNotInstalledError
 
 
 def pytest_configure(config: pytest.Config) -> None:
     config.addinivalue_line("markers", "gurobi: needs gurobipy and a licence")
     config.addinivalue_line("markers", "bonmin: needs CasADi's bonmin plugin")
+    _prepare_cbnb()
+
+
+def _prepare_cbnb() -> None:
+    """Fetch DAQP's sources (once per machine) and build the cbnb library (once per
+    source and compiler); a failure is left to the report header and the skips."""
+    try:
+        native.library(download=True)
+    except BackendNotInstalledError:
+        pass
 
 
 def pytest_report_header(config: pytest.Config) -> list[str]:
