@@ -71,6 +71,20 @@ def ratios(recs, a="hybrid", refs=("scaling", "ssm", "one_step")) -> list[str]:
     return lines
 
 
+def operator(recs) -> list[str]:
+    """The person's peak measured speed against the assumed bound, over one controller's
+    records (the same operators for every controller)."""
+    for c, by_run in recs.items():
+        ratio = [r["human_speed_ratio_max"] for r in by_run.values()
+                 if r.get("human_speed_ratio_max") is not None]
+        if ratio:
+            r = np.array(ratio)
+            return [f"- operator ({c}'s records): peak speed / bound median {np.median(r):.2f}, "
+                    f"p5 {np.percentile(r, 5):.2f}, p95 {np.percentile(r, 95):.2f}; above the "
+                    f"bound in {int(np.sum(r > 1 + 1e-6))} of {len(r)} runs"]
+    return []
+
+
 def goal(recs) -> list[str]:
     if "hybrid" not in recs or "scaling" not in recs:
         return []
@@ -95,7 +109,7 @@ def main(argv=None) -> None:
         print(f"\n### {folder}\n")
         print("\n".join(table(recs)))
         print()
-        print("\n".join(ratios(recs) + goal(recs)))
+        print("\n".join(operator(recs) + ratios(recs) + goal(recs)))
 
 
 if __name__ == "__main__":
