@@ -253,3 +253,28 @@ def test_quiet_sweep_prints_no_dask_chatter(tmp_path):
                           cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert "distributed" not in proc.stderr and "INFO" not in proc.stderr, proc.stderr
+
+
+def _failing_task(settings, run, controllers):
+    raise RuntimeError(f"run {run} broke on purpose")
+
+
+def test_a_failed_run_is_one_console_line_and_its_traceback_goes_to_a_file(
+        tmp_path, capsys, monkeypatch):
+    from distributed import LocalCluster
+
+    import problems.manipulator.study.sweep as module
+
+    monkeypatch.setattr(module, "sweep_task", _failing_task)
+    out = tmp_path / "s"
+    with LocalCluster(n_workers=1, processes=False, dashboard_address=":0") as cluster:
+        code = sweep_command(["manipulator", "--runs", "2", "--controllers", "ssm",
+                              "--scheduler", cluster.scheduler_address, "--out", str(out),
+                              "--quiet", "--duration", "3", "--t-max", "0.5"])
+    err = capsys.readouterr().err
+    assert code != 0
+    lines = [ln for ln in err.splitlines() if "broke on purpose" in ln]
+    assert len(lines) == 2 and all("failures.log" in ln for ln in lines), err
+    assert "Traceback" not in err
+    log = (out / module.FAILURES_LOG).read_text()
+    assert log.count("Traceback") == 2 and "_failing_task" in log

@@ -65,6 +65,7 @@ __all__ = ["SETTINGS_VERSION", "sweep", "sweep_command", "sweep_task", "scenario
            "settings_from_args"]
 
 SETTINGS_VERSION = 3     # 3: node budgets (deterministic records), the contact audit
+FAILURES_LOG = "failures.log"   # a failed task's traceback, in the sweep folder
 LEAD_S = 0.5            # a reach episode starts this long before the first reach, s
 _FAULT_RATES = ("solver_failure", "solver_timeout", "measurement_nan", "measurement_missing")
 
@@ -256,9 +257,22 @@ def _client(scheduler: str | None, workers: int | None, host: str = LOOPBACK):
     # a random port keeps several sweeps on one machine from fighting over 8787.  The
     # scheduler, the workers and the dashboard all listen on ``host`` (loopback).
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host=host,
-                           dashboard_address=f"{host}:0", silence_logs=logging.ERROR,
+                           # the workers print no ERROR lines either (a failed task dumps
+                           # its traceback, heartbeats complain at shutdown): the loop
+                           # below reports a failure in one line and in FAILURES_LOG
+                           dashboard_address=f"{host}:0", silence_logs=logging.CRITICAL,
                            env={"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"})
     return Client(cluster), cluster
+
+
+def _log_failure(path: Path, key: str, err: BaseException) -> None:
+    """Append a failed task's error and traceback to ``path`` (the console gets one
+    line; dask's own dump of the traceback is silenced in the workers)."""
+    import traceback
+
+    text = "".join(traceback.format_exception(type(err), err, err.__traceback__))
+    with open(path, "a", encoding="utf-8") as f:
+        f.write(f"--- {time.strftime('%Y-%m-%dT%H:%M:%S')} task {key}\n{text}\n")
 
 
 def sweep(settings: dict, out: Path, scheduler: str | None = None, workers: int | None = None,
@@ -315,8 +329,9 @@ def sweep(settings: dict, out: Path, scheduler: str | None = None, workers: int 
                 recs = fut.result()
             except Exception as err:  # noqa: BLE001 - one bad run must not stop the sweep
                 counts["failed"] += len(futures[fut])
-                print(f"\nsweep: task {fut.key} failed: {type(err).__name__}: {err}",
-                      file=sys.stderr)
+                _log_failure(out / FAILURES_LOG, fut.key, err)
+                print(f"\nsweep: task {fut.key} failed: {type(err).__name__}: {err} "
+                      f"(traceback in {out / FAILURES_LOG})", file=sys.stderr)
                 continue
             for rec in recs:
                 write_atomic(rec_dir / record_name(rec["run"], rec["controller"]),
