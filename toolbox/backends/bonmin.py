@@ -20,6 +20,7 @@ message.  The child's C-level output goes to ``/dev/null``.
 
 from __future__ import annotations
 
+import atexit
 import os
 import pickle
 import re
@@ -140,9 +141,14 @@ class _Worker:
         return self.proc
 
     def stop(self) -> None:
-        if self.proc is not None and self.proc.poll() is None:
-            self.proc.kill()
-            self.proc.wait()
+        """Stop the child (if running) and close its pipes."""
+        if self.proc is not None:
+            if self.proc.poll() is None:
+                self.proc.kill()
+                self.proc.wait()
+            for pipe in (self.proc.stdin, self.proc.stdout):
+                if pipe is not None:
+                    pipe.close()
         self.proc = None
 
     def call(self, miqp: MIQP, options: dict, x0: np.ndarray,
@@ -197,6 +203,7 @@ def _signal_text(code: int | None) -> str:
 
 
 _WORKER = _Worker()
+atexit.register(_WORKER.stop)   # no child left running (and no ResourceWarning) at exit
 
 
 def solve(miqp: MIQP, *, time_limit: float | None = None,
