@@ -56,6 +56,7 @@ def describe_nodes(label: str, nodes: np.ndarray) -> str:
 def main(argv: list[str] | None = None) -> int:
     from problems.manipulator.controllers import HybridController
     from problems.manipulator.study.export import record_run
+    from problems.manipulator.study.output import quiet_loggers
     from robots import load_robot
     from robots.human import load_scenario
 
@@ -66,7 +67,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     print(f"load average before: {os.getloadavg()}")
     robot = load_robot("yumi_left")
-    rec, _ = record_run(robot, load_scenario(args.scenario), t_max=args.record_s)
+    with quiet_loggers("problems", "toolbox"):   # the recorded loop's infeasible steps
+        rec, _ = record_run(robot, load_scenario(args.scenario), t_max=args.record_s)
     py = HybridController(robot)
     print(f"{len(rec.step)} recorded MIQP steps ({args.scenario}, {args.record_s} s)")
     for tree in export.TREES:
