@@ -148,11 +148,17 @@ def row(label: str, main, fast, key: str = "median") -> str:
     return f"  {label:34s} {key:6s} {m:9.3f} {f:9.3f}   x{f / m:5.2f}"
 
 
+def _task(metrics: dict) -> str:
+    """The task time, or that the run did not complete within its ``t_max``."""
+    t = metrics.get("task_time_s")
+    return f"{t} s" if t is not None else f"not completed in {metrics['steps']} steps"
+
+
 def horizon_report(robot, scenario, N: int, compiled, t_max: float) -> None:
     mm, main, t_main = closed_loop(robot, scenario, N, "daqp", False, t_max)
     fm, fast, t_fast = closed_loop(robot, scenario, N, "cbnb", compiled, t_max)
     print(f"\nN = {N}: {mm['steps']} steps (fast path {fm['steps']}), task "
-          f"{mm['task_time_s']} s / {fm['task_time_s']} s, runs took {t_main:.1f} s / "
+          f"{_task(mm)} / {_task(fm)}, runs took {t_main:.1f} s / "
           f"{t_fast:.1f} s (fast: compiled={compiled!r}, the build included)")
     print(f"  {'':34s} {'':6s} {'main':>9s} {'fast':>9s}   fast:main")
     ms = {"whole step": (mm["step_ms"], fm["step_ms"]),
