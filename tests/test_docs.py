@@ -70,6 +70,8 @@ NOT_RUN = {
     "hmpc sweep manipulator --runs 100": "100 runs (minutes); the 2-run sweep of "
                                          "docs/safety.md runs the same code",
     "for f in 1 1.5 2 3; do": "a shell loop over four 100-run sweeps (minutes each)",
+    "for f in 1 2.7; do": "a shell loop over two 1000-episode sweeps under the shield and "
+                          "two without (about an hour in all on 2 cores)",
     "done": "the end of that shell loop",
     "for s in paper repeated_reach cross_path reach_across pass_by; do":
         "a shell loop over ten compares under the shield and without (about 10 minutes)",
