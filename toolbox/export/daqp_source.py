@@ -82,16 +82,19 @@ def daqp_source(path: str | os.PathLike | None = None, *, download: bool = True)
     try:
         run = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     except (OSError, subprocess.TimeoutExpired) as err:
-        _FAILED_DOWNLOADS[root] = ExportError(
-            f"could not run pip to fetch DAQP ({err}); pass daqp_source=")
-        raise _FAILED_DOWNLOADS[root] from err
+        raise _download_failed(root, f"could not run pip to fetch DAQP ({err}); "
+                                     "pass daqp_source=") from err
     sdists = sorted(root.glob("daqp-0.11*.tar.gz"), reverse=True)
     if run.returncode != 0 or not sdists:
-        _FAILED_DOWNLOADS[root] = ExportError(
-            f"`{' '.join(cmd)}` failed: {run.stderr.strip()[-400:]}; "
-            "download the sdist by hand and pass daqp_source=")
-        raise _FAILED_DOWNLOADS[root]
+        raise _download_failed(root, f"`{' '.join(cmd)}` failed: {run.stderr.strip()[-400:]}; "
+                                     "download the sdist by hand and pass daqp_source=")
     return _unpack(sdists[0])
+
+
+def _download_failed(root: Path, message: str) -> ExportError:
+    """The error of a failed download into ``root``, remembered for this process."""
+    _FAILED_DOWNLOADS[root] = ExportError(message)
+    return _FAILED_DOWNLOADS[root]
 
 
 def _unpack(sdist: Path) -> Path:
