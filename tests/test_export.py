@@ -573,7 +573,7 @@ def test_manipulator_export_refuses_per_stage_rows(tmp_path):
     from problems.manipulator import ControllerConfig
     from problems.manipulator.study.export import export_manipulator
 
-    for option in ("stagewise_swept", "braking_terminal"):
+    for option in ("stagewise_swept", "braking_terminal", "braking_first"):
         with pytest.raises(export.ExportError, match=f"{option}=True is not exported"):
             export_manipulator(tmp_path, cfg=ControllerConfig(**{option: True}))
 

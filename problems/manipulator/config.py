@@ -119,6 +119,16 @@ class ControllerConfig:
         n + 1 more continuous variables and 3 n + ``max_pairs`` more rows, at stage N only.
         The ``gate_corrective`` gate does not look at this row (a closed gate with a
         violated row goes to the recovery MIQP, which has none).
+    braking_first : bool
+        Add the first-step braking row (docs/safety.md, "The first-step braking row"): the
+        state the first command leads to must be able to brake to rest (the shield's
+        braking, the robot's full deceleration) clear of the person's occupancy, by
+        ``d_min``, to first order in the frozen rows: the shield's own condition inside
+        the plan.  Also in the recovery MIQP (not slacked: when no first command can keep
+        it, the controller falls back to its evasive step or brakes).  Implies the
+        stage-wise reading of ``stagewise_swept``.  Per-step MIQP: N more continuous
+        variables (one per stage, zero after the first) and 2 n + ``max_pairs`` more
+        rows at stage 0.
     gate_corrective : bool
         Allow the soft and hard modes only in steps where the nominal sequence breaks a
         safety row (the paper: f enforces eq. 3 "in those cases when other modes
@@ -173,6 +183,7 @@ class ControllerConfig:
     corrective_limits: str = "full"
     stagewise_swept: bool = False
     braking_terminal: bool = False
+    braking_first: bool = False
     gate_corrective: bool = False
     shield: bool = False
     shield_margin: float = 0.02
@@ -271,8 +282,8 @@ class ControllerConfig:
         return replace(self, **changes)
 
 
-_BOOLS = ("csf_null_space", "stagewise_swept", "braking_terminal", "gate_corrective", "realtime",
-          "shield")
+_BOOLS = ("csf_null_space", "stagewise_swept", "braking_terminal", "braking_first",
+          "gate_corrective", "realtime", "shield")
 _INTS = ("N", "max_pairs", "node_budget", "shield_substeps")
 _MAY_BE_INFINITE = ("j_max",)
 _TEXT = ("backend", "one_step_objective", "corrective_limits")

@@ -31,6 +31,7 @@ from .hybrid_model import (
     stage_mode,
 )
 from .safety import (
+    braking_first_rows,
     braking_terminal_rows,
     reach_growth,
     robot_geometry,
@@ -84,12 +85,13 @@ class HybridController(Controller):
         self.mpc = manipulator_mpc(robot.q_lower, robot.q_upper, v_lim, a_lim, c,
                                    a_brake=robot.a_max, **mpc_options)
         # lever-arm bounds of the braking terminal row: the shield's own (Lemma 2)
-        self.rho = lipschitz_radii(robot) if c.braking_terminal else None
+        self.rho = lipschitz_radii(robot) if c.braking_terminal or c.braking_first \
+            else None
         self.recovery = manipulator_mpc(robot.q_lower, robot.q_upper, v_lim, a_lim, c,
-                                        recovery=True, **mpc_options)
+                                        recovery=True, a_brake=robot.a_max, **mpc_options)
         self.dodge_tga = TrajectoryGenerator(v_lim * c.dodge_scale, a_lim * c.dodge_scale,
                                              c.j_max, a_brake=robot.a_max)
-        self.v_lim = v_lim
+        self.v_lim, self.a_lim = v_lim, a_lim
         self.avoidance = OneStepAvoidance(robot, c, c.max_pairs)
         self.solver_fault = solver_fault
         self.steps = 0
@@ -116,7 +118,7 @@ class HybridController(Controller):
     def parameters(self, q, qd, target, human) -> tuple[dict, dict, object]:
         """The MIQP parameters of this step, diagnostics, and the safety rows."""
         c, robot = self.cfg, self.robot
-        stagewise = c.stagewise_swept or c.braking_terminal
+        stagewise = c.stagewise_swept or c.braking_terminal or c.braking_first
         swept, too_fast = swept_volumes(human, c.horizon_s, allow_shift=not stagewise)
         geo = robot_geometry(robot, q)
         rows = self.safety_rows(q, geo, swept)
@@ -136,11 +138,30 @@ class HybridController(Controller):
             brk = braking_terminal_rows(rows, H[-1], self.rho, self.v_lim, robot.a_max,
                                         np.broadcast_to(v_cap, (len(human.radii),)))
             params.update(K_brake=brk.K, vh_brake=brk.vh, H_brake=brk.H)
+        if c.braking_first:
+            params.update(self._braking_first(qd, rows, swept, human, u_nom, u_dodge))
         if c.gate_corrective:
             params["allow"] = 0.0 if nominal_is_safe(q, qd, u_nom, rows.E, H, c.Ts) else 1.0
         info = {"swept_distance": rows.min_distance, "pairs": int(len(rows.pairs)),
                 "q_ev": q_ev, "human_too_fast": too_fast}
         return params, info, rows
+
+    def _braking_first(self, qd, rows, swept, human, u_nom, u_dodge) -> dict:
+        """Parameters of the first-step braking row: the speeds the first step can reach
+        (any of eq. 5's modes: the nominal or dodge acceleration, or |f| <= a_lim) and the
+        clearance to the occupancy one sample interval ahead."""
+        c, robot = self.cfg, self.robot
+        v_max, _ = human_bounds(human)
+        qd0 = np.clip(qd, -self.v_lim, self.v_lim)
+        u_lo = np.minimum(np.minimum(u_nom[0], u_dodge[0]), -self.a_lim)
+        u_hi = np.maximum(np.maximum(u_nom[0], u_dodge[0]), self.a_lim)
+        lo = np.clip(qd0 + c.Ts * u_lo, -self.v_lim, self.v_lim)
+        hi = np.clip(qd0 + c.Ts * u_hi, -self.v_lim, self.v_lim)
+        H_1 = stagewise_bounds(rows, swept.growth, reach_growth(
+            human.V0, human.V1, v_max, human.a_max, np.array([c.Ts])))[0]
+        brk = braking_first_rows(rows, H_1, self.rho, lo, hi, robot.a_max,
+                                 np.broadcast_to(v_max, (len(human.radii),)), c.N)
+        return brk.parameters()
 
     def safety_rows(self, q, geo, swept):
         """The safety rows at ``q`` against the swept capsules (a hook: the exported
@@ -184,7 +205,7 @@ class HybridController(Controller):
     def _fallback(self, t, x0, q, qd, target, params, rows, sol, info) -> Command:
         """No MIQP answer within the hard safety rows (the clearance is already below the
         margin, or the solver failed): the recovery MIQP with slacked rows, else the
-        one-step evasive QP, else a braking stop."""
+        one-step evasive QP (not with ``braking_first``), else a braking stop."""
         if sol.status is Status.INFEASIBLE:
             self.recovery.memory = self.mpc.memory
             if "allow" in params:
@@ -198,6 +219,11 @@ class HybridController(Controller):
                 self.mpc.memory = self.recovery.memory
                 return _mpc_command(rec, params, sol.solve_time_s + rec.solve_time_s, True,
                                     info)
+        if self.cfg.braking_first:
+            # the evasive step knows no braking row: no first command keeps it, so stop
+            log.warning("t=%.2f s: MIQP %s (%s), no first command keeps the first-step "
+                        "braking row; braking", t, sol.status.value, sol.message)
+            return Command(self.brake(qd), "fallback", sol.solve_time_s, True, info)
         u, ok = self.evasive(q, qd, target, rows)
         what = "one-step evasive correction" if ok else "braking"
         log.warning("t=%.2f s: MIQP %s (%s); %s", t, sol.status.value, sol.message, what)

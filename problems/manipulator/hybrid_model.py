@@ -30,6 +30,9 @@ BRAKE_AUX_WEIGHT = 1e-4
 #: the parameters of the braking terminal row (:func:`add_braking_terminal`)
 BRAKING_PARAMETERS = ("K_brake", "vh_brake", "H_brake")
 
+#: the parameters of the first-step braking row (:func:`add_braking_first`)
+BRAKING_FIRST_PARAMETERS = ("on_brake1", "G_brake1", "vh_brake1", "H_brake1")
+
 #: the modes of eq. 5, by the binaries that select them: neither, d1 (soft), d2 (hard)
 MODES = ("nominal", "soft", "hard")
 
@@ -88,7 +91,8 @@ def manipulator_system(q_lower: np.ndarray, q_upper: np.ndarray, v_max: np.ndarr
     rows admit no solution; the recovery problem has no braking terminal row.  With
     ``cfg.braking_terminal`` (and not ``recovery``) the braking terminal row of
     :func:`add_braking_terminal` is added, for braking decelerations ``a_brake``
-    (rad/s^2; default ``a_max``).
+    (rad/s^2; default ``a_max``).  With ``cfg.braking_first`` the first-step braking row
+    of :func:`add_braking_first` is added, to the recovery problem too (unslacked).
     """
     n = len(a_max)
     Ts = cfg.Ts
@@ -124,7 +128,42 @@ def manipulator_system(q_lower: np.ndarray, q_upper: np.ndarray, v_max: np.ndarr
         if cfg.braking_terminal:
             add_braking_terminal(s, q, qd, q_now, E, v_max,
                                  a_max if a_brake is None else a_brake, cfg.max_pairs)
+    if cfg.braking_first:
+        add_braking_first(s, q_next, qd_next, q_now, E, v_max,
+                          a_max if a_brake is None else a_brake, cfg.max_pairs)
     return s
+
+
+def add_braking_first(s: HybridSystem, q_next, qd_next, q_now, E, v_max, a_brake,
+                      max_pairs: int) -> None:
+    """The first-step braking row (docs/safety.md, "The first-step braking row").
+
+    The state the first command leads to, ``(q_1, qd_1)``, must be able to brake to rest
+    (every joint at ``a_brake``) clear of the person's occupancy: the shield's own
+    condition, to first order.  A stage auxiliary ``tau`` (s) with
+    ``a_brake_i tau >= on |qd_next,i|`` (two rows per joint) and, per safety pair r::
+
+        E_r (q_next - q_now) + G_r qd_next + vh_r tau <= H1_r
+
+    with the per-stage parameters ``on`` (1 at stage 0, 0 after), ``G`` (max_pairs, n;
+    m s/rad: the pair's capsule lever arms over ``2 a_brake`` times the slope of the
+    chord of ``qd^2`` over the speeds the first step can reach), ``vh`` (max_pairs; m/s)
+    and ``H1`` (max_pairs; m), all zero (``H1`` padded) after stage 0, set every step by
+    the controller (:func:`problems.manipulator.safety.braking_first_rows`).  After
+    stage 0 the rows are empty and ``tau`` sits at 0 (its tiny weight).
+    """
+    v_max, a_brake = np.asarray(v_max, float), np.asarray(a_brake, float)
+    if np.any(a_brake <= 0):
+        raise ModelError(f"braking decelerations must be > 0 rad/s^2, got {a_brake}")
+    n = len(v_max)
+    on = s.parameter("on_brake1", 1)
+    G = s.parameter("G_brake1", (max_pairs, n))
+    vh = s.parameter("vh_brake1", max_pairs)
+    H1 = s.parameter("H_brake1", max_pairs)
+    tau = s.auxiliary("tau_brake1", 1, lb=0.0, ub=float(np.max(v_max / a_brake)))
+    s.constraint(a_brake * tau - on * qd_next, lb=0.0, name="brake1_time_pos")
+    s.constraint(a_brake * tau + on * qd_next, lb=0.0, name="brake1_time_neg")
+    s.constraint(E @ (q_next - q_now) + G @ qd_next + vh * tau, ub=H1, name="brake_first")
 
 
 def add_braking_terminal(s: HybridSystem, q, qd, q_now, E, v_max, a_brake,
@@ -174,6 +213,8 @@ def manipulator_cost(s: HybridSystem, cfg: ControllerConfig) -> Cost:
         # needs it) and keeps them at their lower bounds max|qd_N|, max w / a
         cost.terminal_track(v["w_brake"].sym, BRAKE_AUX_WEIGHT)
         cost.terminal_track(v["tau_brake"].sym, BRAKE_AUX_WEIGHT)
+    if "tau_brake1" in v:
+        cost.track(v["tau_brake1"].sym, BRAKE_AUX_WEIGHT)
     if "slack" in v:
         # exact-penalty style: a linear price dominates every other term per metre of
         # missing clearance, the quadratic part spreads the recovery over the horizon

@@ -159,3 +159,79 @@ def braking_terminal_rows(rows: SafetyRows, H_N: np.ndarray, rho: np.ndarray,
         vh[:k] = v_human[j]
         H[:k] = H_N[:k]
     return BrakingRows(K, vh, H)
+
+
+@dataclass(frozen=True)
+class BrakingFirstRows:
+    """Per-stage parameters of the first-step braking row (:func:`braking_first_rows`).
+
+    on : (N, 1); G : (N, max_pairs, n), m s/rad; vh : (N, max_pairs), m/s;
+    H : (N, max_pairs), m.  Stage 0 carries the row, the later stages are empty.
+    """
+
+    on: np.ndarray
+    G: np.ndarray
+    vh: np.ndarray
+    H: np.ndarray
+
+    def parameters(self) -> dict:
+        """The MIQP parameters (names of the system's parameters)."""
+        return {"on_brake1": self.on, "G_brake1": self.G, "vh_brake1": self.vh,
+                "H_brake1": self.H}
+
+
+def square_chord(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Slope and offset of the chord of ``x^2`` over ``[lo, hi]`` (elementwise):
+    ``x^2 <= alpha x + beta`` there, with equality at both ends (the tangent where
+    ``lo == hi``).  ``x^2`` is convex, so no linear bound is tighter over the interval."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    return lo + hi, -lo * hi
+
+
+def braking_first_rows(rows: SafetyRows, H_1: np.ndarray, rho: np.ndarray,
+                       qd_lo: np.ndarray, qd_hi: np.ndarray, a_brake: np.ndarray,
+                       v_human: np.ndarray, N: int) -> BrakingFirstRows:
+    """The first-step braking row's parameters for the safety pairs of ``rows``.
+
+    Row r of pair (robot capsule c, body part j), at stage 0 (docs/safety.md, "The
+    first-step braking row")::
+
+        E_r (q_1 - q_k) + sum_i rho_c,i (alpha_i qd_1,i + beta_i) / (2 a_i) + V_j tau
+            <= H_1,r,      a_i tau >= |qd_1,i|
+
+    with ``(alpha_i, beta_i)`` the chord of ``qd^2`` over the speeds ``[qd_lo_i, qd_hi_i]``
+    that joint i can have after the first step (:func:`square_chord`: the braking path
+    ``qd_1,i^2 / (2 a_i)`` lies below it), so ``G_r = rho_c alpha / (2 a)`` and the
+    constant ``sum rho_c beta / (2 a)`` moves to the right-hand side.
+
+    Parameters
+    ----------
+    rows : SafetyRows
+        The frozen rows of this step (their pairs).
+    H_1 : numpy.ndarray
+        Right-hand sides of the safety rows at stage 1 (against the occupancy at
+        ``t_k + Ts``), (max_pairs,), m.
+    rho : numpy.ndarray
+        Lever-arm bounds of every robot capsule and joint, (nc, n), m.
+    qd_lo, qd_hi : numpy.ndarray
+        The joint speeds the first step can reach, (n,), rad/s.
+    a_brake : numpy.ndarray
+        Braking deceleration of each joint, (n,), rad/s^2.
+    v_human : numpy.ndarray
+        Speed cap of each body part, (nh,), m/s.
+    N : int
+        Horizon (stages of the per-stage arrays).
+    """
+    m, n = rows.E.shape
+    on = np.zeros((N, 1))
+    G, vh, H = np.zeros((N, m, n)), np.zeros((N, m)), np.full((N, m), PAD_H)
+    on[0] = 1.0
+    if len(rows.pairs):
+        c, j = rows.pairs[:, 0], rows.pairs[:, 1]
+        k = len(rows.pairs)
+        alpha, beta = square_chord(qd_lo, qd_hi)
+        lever = rho[c] / (2.0 * np.asarray(a_brake, float))          # (k, n)
+        G[0, :k] = lever * alpha
+        vh[0, :k] = v_human[j]
+        H[0, :k] = H_1[:k] - lever @ beta
+    return BrakingFirstRows(on, G, vh, H)

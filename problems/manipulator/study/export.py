@@ -195,8 +195,8 @@ def export_manipulator(out_dir, robot=None, cfg: ControllerConfig | None = None,
     robot : robots.Robot, optional
         Default YuMi-left (4 base joints).
     cfg : ControllerConfig, optional
-        Paper defaults; ``stagewise_swept`` and ``braking_terminal`` are not exported
-        (per-stage H): an :class:`~toolbox.export.ExportError` says so.
+        Paper defaults; ``stagewise_swept``, ``braking_terminal`` and ``braking_first`` are
+        not exported (per-stage H): an :class:`~toolbox.export.ExportError` says so.
     scenario : optional
         Scenario of the recorded closed loop that gives the test vectors (default
         ``paper``).
@@ -225,9 +225,10 @@ def export_manipulator(out_dir, robot=None, cfg: ControllerConfig | None = None,
 
     robot = robot or load_robot("yumi_left")
     cfg = cfg or ControllerConfig()
-    if cfg.stagewise_swept or cfg.braking_terminal:
-        option = "stagewise_swept" if cfg.stagewise_swept else "braking_terminal"
-        implied = "" if cfg.stagewise_swept else " (braking_terminal implies stagewise_swept)"
+    if cfg.stagewise_swept or cfg.braking_terminal or cfg.braking_first:
+        option = "stagewise_swept" if cfg.stagewise_swept else \
+            "braking_terminal" if cfg.braking_terminal else "braking_first"
+        implied = "" if cfg.stagewise_swept else f" ({option} implies stagewise_swept)"
         raise cexport.ExportError(
             f"{option}=True is not exported: the exported safety rows have one H for all "
             f"stages (the paper's single swept volume), and {option} needs one per stage"

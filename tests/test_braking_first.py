@@ -1,0 +1,144 @@
+"""The first-step braking row of the hybrid MPC (docs/safety.md, "The first-step braking
+row"): the state the first command leads to must be able to brake to rest clear of the
+person's occupancy, the shield's own condition to first order.
+
+Sabotages (checked by hand, docs/safety.md): dropping the ``G qd_next`` term or the
+``vh tau`` term of the row moves the cut of ``test_the_row_admits_exactly_the_clearance_
+the_stop_needs`` (it fails); a chord through the wrong points fails the chord test; the
+evasive step restored after an infeasible recovery (instead of braking) fails the
+closed-loop test.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from problems.manipulator import ControllerConfig
+from problems.manipulator.controllers import HybridController
+from problems.manipulator.hybrid_model import manipulator_mpc
+from problems.manipulator.safety import PAD_H, square_chord
+from problems.manipulator.shield import lipschitz_radii
+from problems.manipulator.study import run
+from robots.human import load_scenario
+from toolbox.errors import ModelError
+from toolbox.solution import Status
+
+TS, A_BRAKE, RHO, V_HUMAN, V_BAR = 0.05, 6.0, 0.5, 2.0, 3.0   # s, rad/s^2, m, m/s, rad/s
+
+
+def test_the_chord_of_the_square_bounds_it_over_the_interval_and_nowhere_tighter():
+    rng = np.random.default_rng(7)
+    lo = rng.uniform(-3, 3, 200)
+    hi = lo + rng.uniform(0, 1, 200)
+    alpha, beta = square_chord(lo, hi)
+    for t in np.linspace(0, 1, 11):
+        x = lo + t * (hi - lo)
+        assert np.all(x ** 2 <= alpha * x + beta + 1e-12)
+    np.testing.assert_allclose(alpha * lo + beta, lo ** 2, atol=1e-12)
+    np.testing.assert_allclose(alpha * hi + beta, hi ** 2, atol=1e-12)
+    a, b = square_chord(np.array([1.2]), np.array([1.2]))      # a point: the tangent
+    assert a[0] == pytest.approx(2.4) and b[0] == pytest.approx(-1.44)
+
+
+def test_braking_first_must_be_true_or_false():
+    with pytest.raises(ModelError, match="braking_first must be true or false"):
+        ControllerConfig(braking_first="yes")
+
+
+def _nominal_only(qd0: float, u_nom: float, h: float, lo: float, hi: float) -> Status:
+    """One joint at speed ``qd0`` driven by the nominal acceleration only (the gate
+    closed), N = 5, against one first-step braking row with right-hand side ``h`` (m) for
+    first-step speeds in ``[lo, hi]``; the later stages' rows empty."""
+    cfg = ControllerConfig(max_pairs=1, braking_first=True, gate_corrective=True)
+    mpc = manipulator_mpc(np.array([-3.0]), np.array([3.0]), np.array([V_BAR]),
+                          np.array([A_BRAKE]), cfg)
+    N = cfg.N
+    alpha, beta = square_chord(np.array([lo]), np.array([hi]))
+    lever = RHO / (2 * A_BRAKE)
+    on, G = np.zeros((N, 1)), np.zeros((N, 1, 1))
+    vh, H = np.zeros((N, 1)), np.full((N, 1), PAD_H)
+    on[0], G[0, 0, 0], vh[0, 0], H[0, 0] = 1.0, lever * alpha[0], V_HUMAN, h - lever * beta[0]
+    params = {"u_nom": np.full((N, 1), u_nom), "u_dodge": np.full((N, 1), u_nom),
+              "q_f": np.array([2.0]), "q_now": np.zeros(1), "E": np.zeros((1, 1)),
+              "H": np.array([PAD_H]), "allow": 0.0, "on_brake1": on, "G_brake1": G,
+              "vh_brake1": vh, "H_brake1": H}
+    return mpc.solve(np.array([0.0, qd0]), params).status
+
+
+@pytest.mark.parametrize("qd0, u_nom", [(1.0, 4.0), (-1.0, -4.0), (0.1, 2.0)])
+def test_the_row_admits_exactly_the_clearance_the_stop_needs(qd0, u_nom):
+    # qd_1 = qd0 + Ts u_nom.  By hand: braking at 6 rad/s^2 takes |qd_1| / 6 s, over which
+    # the person comes 2 m/s * |qd_1| / 6 closer, and the capsule (lever arm 0.5 m) moves
+    # at most 0.5 * qd_1^2 / 12, read on the chord of qd^2 over the speeds the first step
+    # can reach (|u| <= 6: qd0 -+ 0.3).  (0.1, 2.0): an interval across zero.
+    lo, hi = qd0 - TS * A_BRAKE, qd0 + TS * A_BRAKE
+    qd1 = qd0 + TS * u_nom
+    chord = (lo + hi) * qd1 - lo * hi
+    assert chord >= qd1 ** 2
+    need = RHO * chord / (2 * A_BRAKE) + V_HUMAN * abs(qd1) / A_BRAKE
+    assert _nominal_only(qd0, u_nom, need * (1 + 1e-3), lo, hi) is Status.OPTIMAL
+    assert _nominal_only(qd0, u_nom, need * (1 - 1e-3), lo, hi) is Status.INFEASIBLE
+
+
+def test_only_the_first_stage_carries_the_row():
+    # the same joint keeps accelerating after stage 0: rows of the later stages are empty
+    # (on = 0, G = 0, vh = 0, H padded), so a clearance that only the first speed fits is
+    # enough, though qd at stage 5 is 3 x larger
+    qd0, u_nom = 1.0, 4.0
+    lo, hi = qd0 - TS * A_BRAKE, qd0 + TS * A_BRAKE
+    qd1 = qd0 + TS * u_nom
+    need = RHO * ((lo + hi) * qd1 - lo * hi) / (2 * A_BRAKE) + V_HUMAN * qd1 / A_BRAKE
+    assert _nominal_only(qd0, u_nom, need * (1 + 1e-3), lo, hi) is Status.OPTIMAL
+
+
+def test_the_controller_sets_the_row_from_the_shields_lever_arms(yumi):
+    # every pair's row at stage 0: G = rho_c alpha / (2 a), vh = the part's speed cap,
+    # H = H_1 - rho_c beta / (2 a), over the speeds any mode of the first step reaches;
+    # nothing after stage 0
+    cfg = ControllerConfig(braking_first=True)
+    ctrl = HybridController(yumi, cfg)
+    from problems.manipulator.task import task_configurations
+
+    q = task_configurations(yumi)["pick"]
+    qd = np.linspace(-0.5, 0.5, yumi.n)
+    human = load_scenario("reach_across").state(6.0)
+    params, _, rows = ctrl.parameters(q, qd, q, human)
+    k = len(rows.pairs)
+    assert k > 0
+    rho, a = lipschitz_radii(yumi), yumi.a_max
+    u0 = np.vstack([params["u_nom"][0], params["u_dodge"][0]])
+    lo = np.clip(qd + TS * np.minimum(u0.min(0), -ctrl.a_lim), -ctrl.v_lim, ctrl.v_lim)
+    hi = np.clip(qd + TS * np.maximum(u0.max(0), ctrl.a_lim), -ctrl.v_lim, ctrl.v_lim)
+    assert np.all(lo < qd) and np.all(hi > qd)
+    G, H1 = params["G_brake1"], params["H_brake1"]
+    for r, (c, j) in enumerate(rows.pairs):
+        lever = rho[c] / (2 * a)
+        np.testing.assert_allclose(G[0, r], lever * (lo + hi))
+        assert params["vh_brake1"][0, r] == pytest.approx(np.broadcast_to(
+            human.v_max, (len(human.radii),))[j])
+        # H_1 is the clearance one interval ahead: at least stage 1's safety row's
+        assert H1[0, r] + lever @ (-lo * hi) >= params["H"][0][r] - 1e-12
+    np.testing.assert_array_equal(params["on_brake1"][:, 0], [1.0] + [0.0] * (cfg.N - 1))
+    assert np.all(G[1:] == 0) and np.all(params["vh_brake1"][1:] == 0)
+    assert np.all(H1[1:] == PAD_H) and np.all(H1[0, k:] == PAD_H)
+
+
+def test_the_first_step_row_leaves_the_shield_little_to_refuse():
+    # the paper scenario on UR5, its first 12 s (the first approach), behind the shield:
+    # without the row the shield refuses the hybrid's recovery and evasive commands (they
+    # know no braking condition); with it the hybrid keeps its first step brakeable or
+    # brakes by itself.  Both stay clear while moving (the shield's claim).
+    from robots import load_robot
+
+    ur5 = load_robot("ur5")
+    scenario = load_scenario("paper")
+    plain, _ = run(ur5, scenario, "hybrid", ControllerConfig(shield=True), t_max=12.0)
+    first, log = run(ur5, scenario, "hybrid",
+                     ControllerConfig(shield=True, braking_first=True), t_max=12.0)
+    assert plain["contacts_moving"] == first["contacts_moving"] == 0
+    assert plain["shield_interventions"] >= 30
+    assert first["shield_interventions"] <= 0.1 * plain["shield_interventions"]
+    # and the arm still works: most steps follow a plan of the MIQP
+    planned = sum(m in ("nominal", "soft", "hard") for m in log.mode)
+    assert planned >= 0.6 * len(log.mode)
