@@ -2,7 +2,8 @@
 
     python benchmarks/shield_interventions.py [--robots yumi_left,panda,ur5]
         [--scenarios paper,repeated_reach,cross_path,reach_across,pass_by]
-        [--settings single,stagewise,terminal,first,first+terminal] [--N 5] [--t-max 60] [--workers 1]
+        [--settings single,stagewise,terminal,first,first+terminal] [--N 5]
+        [--t-max 60] [--workers 1]
 
 Runs the hybrid MPC behind the shield (``shield=true``, ``time_budget=1.0``, the default
 node budget) on each scripted scenario and robot, once per setting of its safety rows:

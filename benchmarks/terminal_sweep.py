@@ -3,17 +3,20 @@ operators, against ``scaling`` and ``ssm`` (docs/reproduction.md, "The hybrid wi
 braking terminal row").
 
     python benchmarks/terminal_sweep.py WITH_ROW WITHOUT_ROW REFERENCES
+        [--labels "terminal row" "single volume"] [--note "before the memory fix"]
 
-Three sweep folders (``hmpc sweep`` outputs): the hybrid with ``braking_terminal=true``,
+Three sweep folders (``hmpc sweep`` outputs): the hybrid with a row (by default
+``braking_terminal=true``; ``--labels`` names the two hybrids, e.g. "first-step row"),
 the hybrid without, and a sweep with ``scaling`` and ``ssm`` records of the same seeds
-(and, if present, its own hybrid records, shown as a fourth row).  Only runs present in
-the first two are compared.  Prints a Markdown table and the task time ratios.
+(and, if present, its own hybrid records, shown as a fourth row with ``--note``).  Only
+runs present in the first two are compared.  Prints a Markdown table and the task time
+ratios.
 """
 
 from __future__ import annotations
 
+import argparse
 import json
-import sys
 from collections import Counter
 from pathlib import Path
 
@@ -45,7 +48,13 @@ def row(name: str, recs: list[dict], mpc: bool) -> str:
 
 
 def main(argv=None) -> None:
-    a = [Path(p) for p in (argv if argv is not None else sys.argv[1:4])]
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("folders", nargs=3, type=Path)
+    ap.add_argument("--labels", nargs=2, default=["terminal row", "single volume"])
+    ap.add_argument("--note", default="before the memory fix")
+    args = ap.parse_args(argv)
+    a, (lt, lf) = args.folders, args.labels
+    st, sf = lt.split()[0], lf.split()[0]
     T, F = records(a[0], "hybrid"), records(a[1], "hybrid")
     H0, S, M = (records(a[2], c) for c in ("hybrid", "scaling", "ssm"))
     runs = sorted(set(T) & set(F))
@@ -55,17 +64,18 @@ def main(argv=None) -> None:
           "completed | task time median (s) | interventions per run (runs with any) | "
           "fallbacks per run | MIQP solve ms median / p99 (medians over runs) |")
     print("|---|---|---|---|---|---|---|---|---|")
-    print(row("hybrid, terminal row", [T[i] for i in runs], True))
-    print(row("hybrid, single volume", [F[i] for i in runs], True))
-    if H0:
-        print(row(f"hybrid, single volume ({a[2].name}, before the memory fix)",
+    print(row(f"hybrid, {lt}", [T[i] for i in runs], True))
+    print(row(f"hybrid, {lf}", [F[i] for i in runs], True))
+    if H0 and a[2].resolve() != a[1].resolve():
+        note = f", {args.note}" if args.note else ""
+        print(row(f"hybrid, {lf} ({a[2].name}{note})",
                   [H0[i] for i in runs if i in H0], True))
     for name, R in (("scaling", S), ("ssm", M)):
         print(row(f"{name} ({a[2].name})", [R[i] for i in runs if i in R], False))
     print()
-    for x, y, name in ((T, S, "terminal / scaling"), (F, S, "single / scaling"),
-                       (T, M, "terminal / ssm"), (F, M, "single / ssm"),
-                       (T, F, "terminal / single")):
+    for x, y, name in ((T, S, f"{st} / scaling"), (F, S, f"{sf} / scaling"),
+                       (T, M, f"{st} / ssm"), (F, M, f"{sf} / ssm"),
+                       (T, F, f"{st} / {sf}")):
         rat = [x[i]["task_time_s"] / y[i]["task_time_s"] for i in runs
                if i in y and x[i]["completed"] and y[i]["completed"]]
         if rat:
@@ -73,7 +83,7 @@ def main(argv=None) -> None:
                   f"completed; at most 0.85 in {sum(r <= 0.85 for r in rat)}")
     fewer = sum(T[i]["shield_interventions"] < F[i]["shield_interventions"] for i in runs)
     more = sum(T[i]["shield_interventions"] > F[i]["shield_interventions"] for i in runs)
-    print(f"- interventions run by run, terminal row against single volume: fewer in "
+    print(f"- interventions run by run, {lt} against {lf}: fewer in "
           f"{fewer}, more in {more}, equal in {len(runs) - fewer - more}")
 
 

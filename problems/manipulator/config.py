@@ -125,10 +125,10 @@ class ControllerConfig:
         braking, the robot's full deceleration) clear of the person's occupancy, by
         ``d_min``, to first order in the frozen rows: the shield's own condition inside
         the plan.  Also in the recovery MIQP (not slacked: when no first command can keep
-        it, the controller falls back to its evasive step or brakes).  Implies the
-        stage-wise reading of ``stagewise_swept``.  Per-step MIQP: N more continuous
-        variables (one per stage, zero after the first) and 2 n + ``max_pairs`` more
-        rows at stage 0.
+        it, the controller brakes instead of its evasive step).  Its own rows against
+        the occupancy one sample interval ahead, whatever ``stagewise_swept``.  Per-step
+        MIQP: N more continuous variables (one per stage, zero after the first) and
+        2 n + ``max_pairs`` more rows at stage 0.
     gate_corrective : bool
         Allow the soft and hard modes only in steps where the nominal sequence breaks a
         safety row (the paper: f enforces eq. 3 "in those cases when other modes

@@ -118,7 +118,7 @@ class HybridController(Controller):
     def parameters(self, q, qd, target, human) -> tuple[dict, dict, object]:
         """The MIQP parameters of this step, diagnostics, and the safety rows."""
         c, robot = self.cfg, self.robot
-        stagewise = c.stagewise_swept or c.braking_terminal or c.braking_first
+        stagewise = c.stagewise_swept or c.braking_terminal
         swept, too_fast = swept_volumes(human, c.horizon_s, allow_shift=not stagewise)
         geo = robot_geometry(robot, q)
         rows = self.safety_rows(q, geo, swept)
@@ -139,27 +139,28 @@ class HybridController(Controller):
                                         np.broadcast_to(v_cap, (len(human.radii),)))
             params.update(K_brake=brk.K, vh_brake=brk.vh, H_brake=brk.H)
         if c.braking_first:
-            params.update(self._braking_first(qd, rows, swept, human, u_nom, u_dodge))
+            params.update(self._braking_first(q, qd, geo, human, u_nom, u_dodge))
         if c.gate_corrective:
             params["allow"] = 0.0 if nominal_is_safe(q, qd, u_nom, rows.E, H, c.Ts) else 1.0
         info = {"swept_distance": rows.min_distance, "pairs": int(len(rows.pairs)),
                 "q_ev": q_ev, "human_too_fast": too_fast}
         return params, info, rows
 
-    def _braking_first(self, qd, rows, swept, human, u_nom, u_dodge) -> dict:
-        """Parameters of the first-step braking row: the speeds the first step can reach
-        (any of eq. 5's modes: the nominal or dodge acceleration, or |f| <= a_lim) and the
-        clearance to the occupancy one sample interval ahead."""
+    def _braking_first(self, q, qd, geo, human, u_nom, u_dodge) -> dict:
+        """Parameters of the first-step braking row: rows against the occupancy one
+        sample interval ahead (unshifted capsules grown by the reach within Ts), and the
+        speeds the first step can reach (any of eq. 5's modes: the nominal or dodge
+        acceleration, or |f| <= a_lim)."""
         c, robot = self.cfg, self.robot
         v_max, _ = human_bounds(human)
+        ahead, _ = swept_volumes(human, c.Ts, allow_shift=False)
+        rows = self.safety_rows(q, geo, ahead)
         qd0 = np.clip(qd, -self.v_lim, self.v_lim)
         u_lo = np.minimum(np.minimum(u_nom[0], u_dodge[0]), -self.a_lim)
         u_hi = np.maximum(np.maximum(u_nom[0], u_dodge[0]), self.a_lim)
         lo = np.clip(qd0 + c.Ts * u_lo, -self.v_lim, self.v_lim)
         hi = np.clip(qd0 + c.Ts * u_hi, -self.v_lim, self.v_lim)
-        H_1 = stagewise_bounds(rows, swept.growth, reach_growth(
-            human.V0, human.V1, v_max, human.a_max, np.array([c.Ts])))[0]
-        brk = braking_first_rows(rows, H_1, self.rho, lo, hi, robot.a_max,
+        brk = braking_first_rows(rows, self.rho, lo, hi, robot.a_max,
                                  np.broadcast_to(v_max, (len(human.radii),)), c.N)
         return brk.parameters()
 

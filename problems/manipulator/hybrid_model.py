@@ -31,7 +31,7 @@ BRAKE_AUX_WEIGHT = 1e-4
 BRAKING_PARAMETERS = ("K_brake", "vh_brake", "H_brake")
 
 #: the parameters of the first-step braking row (:func:`add_braking_first`)
-BRAKING_FIRST_PARAMETERS = ("on_brake1", "G_brake1", "vh_brake1", "H_brake1")
+BRAKING_FIRST_PARAMETERS = ("on_brake1", "E_brake1", "G_brake1", "vh_brake1", "H_brake1")
 
 #: the modes of eq. 5, by the binaries that select them: neither, d1 (soft), d2 (hard)
 MODES = ("nominal", "soft", "hard")
@@ -129,12 +129,12 @@ def manipulator_system(q_lower: np.ndarray, q_upper: np.ndarray, v_max: np.ndarr
             add_braking_terminal(s, q, qd, q_now, E, v_max,
                                  a_max if a_brake is None else a_brake, cfg.max_pairs)
     if cfg.braking_first:
-        add_braking_first(s, q_next, qd_next, q_now, E, v_max,
+        add_braking_first(s, q_next, qd_next, q_now, v_max,
                           a_max if a_brake is None else a_brake, cfg.max_pairs)
     return s
 
 
-def add_braking_first(s: HybridSystem, q_next, qd_next, q_now, E, v_max, a_brake,
+def add_braking_first(s: HybridSystem, q_next, qd_next, q_now, v_max, a_brake,
                       max_pairs: int) -> None:
     """The first-step braking row (docs/safety.md, "The first-step braking row").
 
@@ -143,9 +143,10 @@ def add_braking_first(s: HybridSystem, q_next, qd_next, q_now, E, v_max, a_brake
     condition, to first order.  A stage auxiliary ``tau`` (s) with
     ``a_brake_i tau >= on |qd_next,i|`` (two rows per joint) and, per safety pair r::
 
-        E_r (q_next - q_now) + G_r qd_next + vh_r tau <= H1_r
+        E1_r (q_next - q_now) + G_r qd_next + vh_r tau <= H1_r
 
-    with the per-stage parameters ``on`` (1 at stage 0, 0 after), ``G`` (max_pairs, n;
+    with the per-stage parameters ``on`` (1 at stage 0, 0 after), ``E1`` (max_pairs, n;
+    m/rad: the rows against the occupancy one interval ahead), ``G`` (max_pairs, n;
     m s/rad: the pair's capsule lever arms over ``2 a_brake`` times the slope of the
     chord of ``qd^2`` over the speeds the first step can reach), ``vh`` (max_pairs; m/s)
     and ``H1`` (max_pairs; m), all zero (``H1`` padded) after stage 0, set every step by
@@ -157,6 +158,7 @@ def add_braking_first(s: HybridSystem, q_next, qd_next, q_now, E, v_max, a_brake
         raise ModelError(f"braking decelerations must be > 0 rad/s^2, got {a_brake}")
     n = len(v_max)
     on = s.parameter("on_brake1", 1)
+    E = s.parameter("E_brake1", (max_pairs, n))
     G = s.parameter("G_brake1", (max_pairs, n))
     vh = s.parameter("vh_brake1", max_pairs)
     H1 = s.parameter("H_brake1", max_pairs)

@@ -165,19 +165,21 @@ def braking_terminal_rows(rows: SafetyRows, H_N: np.ndarray, rho: np.ndarray,
 class BrakingFirstRows:
     """Per-stage parameters of the first-step braking row (:func:`braking_first_rows`).
 
-    on : (N, 1); G : (N, max_pairs, n), m s/rad; vh : (N, max_pairs), m/s;
-    H : (N, max_pairs), m.  Stage 0 carries the row, the later stages are empty.
+    on : (N, 1); E : (N, max_pairs, n), m/rad; G : (N, max_pairs, n), m s/rad;
+    vh : (N, max_pairs), m/s; H : (N, max_pairs), m.  Stage 0 carries the row, the later
+    stages are empty.
     """
 
     on: np.ndarray
+    E: np.ndarray
     G: np.ndarray
     vh: np.ndarray
     H: np.ndarray
 
     def parameters(self) -> dict:
         """The MIQP parameters (names of the system's parameters)."""
-        return {"on_brake1": self.on, "G_brake1": self.G, "vh_brake1": self.vh,
-                "H_brake1": self.H}
+        return {"on_brake1": self.on, "E_brake1": self.E, "G_brake1": self.G,
+                "vh_brake1": self.vh, "H_brake1": self.H}
 
 
 def square_chord(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -188,29 +190,29 @@ def square_chord(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return lo + hi, -lo * hi
 
 
-def braking_first_rows(rows: SafetyRows, H_1: np.ndarray, rho: np.ndarray,
-                       qd_lo: np.ndarray, qd_hi: np.ndarray, a_brake: np.ndarray,
-                       v_human: np.ndarray, N: int) -> BrakingFirstRows:
+def braking_first_rows(rows: SafetyRows, rho: np.ndarray, qd_lo: np.ndarray,
+                       qd_hi: np.ndarray, a_brake: np.ndarray, v_human: np.ndarray,
+                       N: int) -> BrakingFirstRows:
     """The first-step braking row's parameters for the safety pairs of ``rows``.
 
     Row r of pair (robot capsule c, body part j), at stage 0 (docs/safety.md, "The
     first-step braking row")::
 
-        E_r (q_1 - q_k) + sum_i rho_c,i (alpha_i qd_1,i + beta_i) / (2 a_i) + V_j tau
-            <= H_1,r,      a_i tau >= |qd_1,i|
+        E_r (q_1 - q_k) + sum_i rho_c,i L_i + V_j tau <= H_r,      a_i tau >= |qd_1,i|
 
-    with ``(alpha_i, beta_i)`` the chord of ``qd^2`` over the speeds ``[qd_lo_i, qd_hi_i]``
-    that joint i can have after the first step (:func:`square_chord`: the braking path
-    ``qd_1,i^2 / (2 a_i)`` lies below it), so ``G_r = rho_c alpha / (2 a)`` and the
-    constant ``sum rho_c beta / (2 a)`` moves to the right-hand side.
+    with ``L_i`` a linear bound of joint i's braking path ``qd_1,i^2 / (2 a_i)`` over the
+    speeds ``[qd_lo_i, qd_hi_i]`` it can have after the first step: the chord
+    ``(alpha_i qd_1,i + beta_i) / (2 a_i)`` of :func:`square_chord` where the interval
+    lies on one side of zero (so ``G_r = rho_c alpha / (2 a)``, and the constant moves to
+    the right-hand side), and ``m_i |qd_1,i| / (2 a_i) <= m_i tau / 2`` with
+    ``m_i = max |qd|`` over the interval where it straddles zero (added to ``vh_r``):
+    exact at rest, where the chord is not.
 
     Parameters
     ----------
     rows : SafetyRows
-        The frozen rows of this step (their pairs).
-    H_1 : numpy.ndarray
-        Right-hand sides of the safety rows at stage 1 (against the occupancy at
-        ``t_k + Ts``), (max_pairs,), m.
+        Rows against the occupancy one sample interval ahead (the volume each body part
+        can reach by ``t_k + Ts``): E, H (clearance less ``d_min``) and the pairs.
     rho : numpy.ndarray
         Lever-arm bounds of every robot capsule and joint, (nc, n), m.
     qd_lo, qd_hi : numpy.ndarray
@@ -223,15 +225,21 @@ def braking_first_rows(rows: SafetyRows, H_1: np.ndarray, rho: np.ndarray,
         Horizon (stages of the per-stage arrays).
     """
     m, n = rows.E.shape
-    on = np.zeros((N, 1))
+    on, E = np.zeros((N, 1)), np.zeros((N, m, n))
     G, vh, H = np.zeros((N, m, n)), np.zeros((N, m)), np.full((N, m), PAD_H)
-    on[0] = 1.0
+    on[0], E[0] = 1.0, rows.E
     if len(rows.pairs):
         c, j = rows.pairs[:, 0], rows.pairs[:, 1]
         k = len(rows.pairs)
-        alpha, beta = square_chord(qd_lo, qd_hi)
+        lo, hi = np.asarray(qd_lo, float), np.asarray(qd_hi, float)
+        alpha, beta = square_chord(lo, hi)
+        # a joint whose speeds straddle zero: its path qd^2 / (2a) <= m |qd| / (2a) <=
+        # m tau / 2 (m = max |qd| there), exact at rest, where the chord is not
+        cross = (lo < 0.0) & (hi > 0.0)
+        alpha, beta = np.where(cross, 0.0, alpha), np.where(cross, 0.0, beta)
+        reach = np.where(cross, np.maximum(-lo, hi), 0.0)
         lever = rho[c] / (2.0 * np.asarray(a_brake, float))          # (k, n)
         G[0, :k] = lever * alpha
-        vh[0, :k] = v_human[j]
-        H[0, :k] = H_1[:k] - lever @ beta
-    return BrakingFirstRows(on, G, vh, H)
+        vh[0, :k] = v_human[j] + 0.5 * rho[c] @ reach
+        H[0, :k] = rows.H[:k] - lever @ beta
+    return BrakingFirstRows(on, E, G, vh, H)
