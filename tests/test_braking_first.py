@@ -2,14 +2,17 @@
 row"): the state the first command leads to must be able to brake to rest clear of the
 person's occupancy, the shield's own condition to first order.
 
-Sabotages (checked by hand, docs/safety.md): dropping the ``G qd_next`` term or the
-``vh tau`` term of the row, or the straddling joints' share of ``vh``, moves the cut of
-``test_the_row_admits_exactly_the_clearance_the_stop_needs`` (it fails); a chord through
-the wrong points fails the chord test; the evasive step restored after an infeasible
-recovery (instead of braking) fails the closed-loop test.
+Sabotages: dropping the ``G qd_next`` term or the ``vh tau`` term of the row, or the
+straddling joints' share of ``vh``, moves the cut of
+``test_the_row_admits_exactly_the_clearance_the_stop_needs`` (it fails; two of them are
+applied below, the rest were checked by hand, docs/safety.md); a chord through the wrong
+points fails the chord test; the evasive step restored after an infeasible recovery
+(instead of braking) fails the closed-loop test (by hand).
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 import pytest
@@ -157,3 +160,23 @@ def test_the_first_step_row_leaves_the_shield_little_to_refuse():
     # and the arm still works: most steps follow a plan of the MIQP
     planned = sum(m in ("nominal", "soft", "hard") for m in log.mode)
     assert planned >= 0.6 * len(log.mode)
+
+
+# ---------------------------------------------------------------- tests of the tests
+def _zero_G(b):
+    return dataclasses.replace(b, G=np.zeros_like(b.G))
+
+
+def _bare_vh(b):
+    """vh without the straddling joints' share: the part's speed alone."""
+    return dataclasses.replace(b, vh=np.where(b.vh > 0, V_HUMAN, 0.0))
+
+
+@pytest.mark.parametrize("broken, case", [(_zero_G, (1.0, 4.0)), (_bare_vh, (0.1, 2.0)),
+                                          (_zero_G, (-1.0, -4.0))])
+def test_the_known_answer_catches_a_broken_row(broken, case, monkeypatch):
+    real = braking_first_rows
+    monkeypatch.setitem(globals(), "braking_first_rows",
+                        lambda *a, **k: broken(real(*a, **k)))
+    with pytest.raises(AssertionError):
+        test_the_row_admits_exactly_the_clearance_the_stop_needs(*case)
