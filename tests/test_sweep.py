@@ -239,6 +239,40 @@ def test_overlapping_tasks_give_the_loggers_back():
     assert {n: logging.getLogger(n).level for n in names} == before
 
 
+def test_tasks_in_threads_of_one_worker_run_one_at_a_time(monkeypatch):
+    # two threads of one worker (a LocalCluster(processes=False) has two): the tasks share
+    # the process's robot models, whose compiled kinematics are not thread-safe (a
+    # segmentation fault in the suite), so they must not overlap.  Sabotage: drop the
+    # lock from sweep_task and two tasks are inside at once.
+    import threading
+    import time
+
+    from problems.manipulator.study import sweep as sweep_module
+
+    inside, most = [0], [0]
+    guard = threading.Lock()
+
+    def records(settings, run, controllers):
+        with guard:
+            inside[0] += 1
+            most[0] = max(most[0], inside[0])
+        time.sleep(0.2)
+        with guard:
+            inside[0] -= 1
+        return [{"run": run}]
+
+    monkeypatch.setattr(sweep_module, "_sweep_records", records)
+    out = []
+    threads = [threading.Thread(target=lambda i=i: out.append(
+        sweep_module.sweep_task({}, i, ["nominal"]))) for i in range(3)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(10)
+    assert sorted(r[0]["run"] for r in out) == [0, 1, 2]
+    assert most[0] == 1
+
+
 def test_quiet_sweep_prints_no_dask_chatter(tmp_path):
     """``--quiet`` keeps the console to our own lines: dask's INFO lines (the scheduler,
     nannies and connections starting and stopping) stay out of it."""

@@ -122,6 +122,14 @@ def events_to_file(path: str | Path, stream=None):
 _QUIET_LOCK = threading.Lock()
 _QUIET: dict[tuple[str, ...], dict] = {}     # names -> {"depth", "levels"}
 
+#: one closed-loop run at a time per process (the sweep's tasks hold it): the tasks of a
+#: worker share the process's robot models, whose compiled kinematics evaluate in place
+#: through CasADi buffers, which two threads must not use at once (a worker with two
+#: threads crashed with a segmentation fault in the test suite).  Here, not in the sweep
+#: module, so that a task function pickled by value (``python -m ...sweep``) refers to it
+#: by its module.
+RUN_LOCK = threading.Lock()
+
 
 @contextlib.contextmanager
 def quiet_loggers(*names: str):

@@ -57,6 +57,7 @@ import numpy as np
 from toolbox.errors import HybridError, ModelError
 
 from ..controllers import check_controller_names
+from . import output
 from .options import LOOPBACK, check_host, controller_config, parse_settings, robot_help
 from .output import quiet_loggers
 from .records import is_record, record_name, write_atomic
@@ -144,9 +145,11 @@ def sweep_task(settings: dict, run: int, controllers: list[str]) -> list[dict]:
 
     Each record has the keys of metrics.json, plus ``run``, ``seed``, ``scenario_params``,
     ``fault_spec`` and ``robot_choice``.  Runs on a worker (one scenario built for all the
-    controllers); deterministic for given settings.
+    controllers); deterministic for given settings.  Tasks in threads of one process
+    run one after the other (:data:`.output.RUN_LOCK`): give a dask worker more
+    processes, not more threads (``dask worker ADDRESS --nworkers K --nthreads 1``).
     """
-    with quiet_loggers("problems", "toolbox"):   # fault details are in the record
+    with output.RUN_LOCK, quiet_loggers("problems", "toolbox"):   # fault details: record
         return _sweep_records(settings, run, controllers)
 
 
