@@ -30,9 +30,6 @@ BRAKE_AUX_WEIGHT = 1e-4
 #: the parameters of the braking terminal row (:func:`add_braking_terminal`)
 BRAKING_PARAMETERS = ("K_brake", "vh_brake", "H_brake")
 
-#: the parameters of the first-step braking row (:func:`add_braking_first`)
-BRAKING_FIRST_PARAMETERS = ("on_brake1", "E_brake1", "G_brake1", "vh_brake1", "H_brake1")
-
 #: the modes of eq. 5, by the binaries that select them: neither, d1 (soft), d2 (hard)
 MODES = ("nominal", "soft", "hard")
 
@@ -148,9 +145,11 @@ def add_braking_first(s: HybridSystem, q_next, qd_next, q_now, v_max, a_brake,
     with the per-stage parameters ``on`` (1 at stage 0, 0 after), ``E1`` (max_pairs, n;
     m/rad: the rows against the occupancy one interval ahead), ``G`` (max_pairs, n;
     m s/rad: the pair's capsule lever arms over ``2 a_brake`` times the slope of the
-    chord of ``qd^2`` over the speeds the first step can reach), ``vh`` (max_pairs; m/s)
-    and ``H1`` (max_pairs; m), all zero (``H1`` padded) after stage 0, set every step by
-    the controller (:func:`problems.manipulator.safety.braking_first_rows`).  After
+    chord of ``qd^2`` over the speeds the first step can reach), ``vh`` (max_pairs; m/s:
+    the body part's speed cap, plus the lever arms of the joints whose reachable speeds
+    straddle zero) and ``H1`` (max_pairs; m), all zero (``H1`` padded) after stage 0,
+    set every step by the controller
+    (:func:`problems.manipulator.safety.braking_first_rows`).  After
     stage 0 the rows are empty and ``tau`` sits at 0 (its tiny weight).
     """
     v_max, a_brake = np.asarray(v_max, float), np.asarray(a_brake, float)
