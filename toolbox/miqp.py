@@ -95,12 +95,12 @@ class MIQP:
         """Build without validation, for data from the toolbox's own parametric functions
         (shapes fixed once at build time; called every control step)."""
         obj = object.__new__(cls)
-        defaults = {"c": 0.0, "binary_stage": None, "binary_names": (), "labels": (),
-                    "meta": {}}
-        for k, v in {**defaults, **fields}.items():
-            object.__setattr__(obj, k, v)
-        if obj.binary_stage is None:
-            object.__setattr__(obj, "binary_stage", np.full(obj.binary.size, -1, dtype=int))
+        values = {"c": 0.0, "binary_stage": None, "binary_names": (), "labels": (),
+                  "meta": {}}
+        values.update(fields)
+        if values["binary_stage"] is None:
+            values["binary_stage"] = np.full(values["binary"].size, -1, dtype=int)
+        obj.__dict__.update(values)        # a frozen dataclass without slots
         return obj
 
     def evolve(self, **changes) -> MIQP:

@@ -11,11 +11,11 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Mapping, Sequence
-from dataclasses import replace
 
 import numpy as np
 
 from . import backends
+from .backends._solution import evolve
 from .errors import DimensionError, ModelError
 from .hybrid.cost import Cost
 from .hybrid.system import HybridSystem
@@ -107,6 +107,9 @@ class HybridMPC:
         self._prev: np.ndarray | None = None
         self._warm: np.ndarray | None = None
         self._solver_memory = None                  # cbnb's, created on first use
+        self._n_previous = n_previous(self.stage)
+        self._gathers: dict[tuple, np.ndarray] = {}  # parameter shapes -> gather index
+        self.parameter_layout()                     # cached: the per-step path reads it
 
     @property
     def horizon(self) -> int:
@@ -166,7 +169,7 @@ class HybridMPC:
         params = params or {}
         N = self.horizon
         layout = self.parameter_layout()
-        if len(params) != len(layout) or any(name not in params for name, *_ in layout):
+        if params.keys() != self._param_names:
             unknown = set(params) - {name for name, *_ in layout}
             if unknown:
                 raise ModelError(f"unknown parameter(s) {sorted(unknown)}; the system "
@@ -175,14 +178,39 @@ class HybridMPC:
                 if name not in params:
                     raise ModelError(f"parameter '{name}' has no value; pass params={{'{name}':"
                                      f" ...}} (shape {shape}, or one per stage)")
-        out = np.empty((N + 1, self.stage.np_))
-        for name, shape, size, start in layout:
-            out[:, start:start + size] = per_stage(name, params[name], shape, N)
-        if not np.all(np.isfinite(out)):
+        if not layout:
+            return np.empty((N + 1, 0))
+        values = [params[name] for name, *_ in layout]
+        shapes = tuple(v.shape if type(v) is np.ndarray else np.shape(v) for v in values)
+        gather = self._gathers.get(shapes)
+        if gather is None:
+            gather = self._gather_for(shapes)
+        raw = np.concatenate([np.asarray(v, dtype=float).reshape(-1) for v in values])
+        out = raw[gather]
+        if not np.isfinite(out).all():
             raise ModelError("parameters contain NaN or inf; check the measurements feeding "
                              "them")
         self._check_parameter_bounds(out)
         return out
+
+    def _gather_for(self, shapes: tuple) -> np.ndarray:
+        """Where each entry of the (N + 1, np) parameter matrix comes from in the
+        concatenated, C-order flattened values of shapes ``shapes`` (layout order): the
+        arrangement :func:`per_stage` gives, found once per combination of shapes by
+        applying it to the values' own indices, so that a step is one gather."""
+        N, rows, offset = self.horizon, [], 0
+        for (name, shape, _size, _start), vshape in zip(self.parameter_layout(), shapes,
+                                                         strict=True):
+            count = int(np.prod(vshape, dtype=int))
+            index = np.arange(offset, offset + count, dtype=float).reshape(vshape)
+            rows.append(np.broadcast_to(per_stage(name, index, shape, N),
+                                        (N + 1, shape[0] * shape[1])))
+            offset += count
+        gather = np.rint(np.hstack(rows)).astype(np.intp)
+        if len(self._gathers) >= 16:          # a caller whose shapes keep changing
+            self._gathers.clear()
+        self._gathers[shapes] = gather
+        return gather
 
     def _check_parameter_bounds(self, P: np.ndarray) -> None:
         """Values outside a parameter's declared bounds would void the big-M constants and
@@ -196,7 +224,7 @@ class HybridMPC:
             self._param_box = (lb - tol, ub + tol, bool(np.isfinite(lb).any()
                                                         or np.isfinite(ub).any()))
         lo, hi, bounded = self._param_box
-        if not bounded:
+        if not bounded or ((P >= lo).all() and (P <= hi).all()):
             return
         bad = np.argwhere((P < lo) | (P > hi))
         if bad.size:
@@ -218,6 +246,8 @@ class HybridMPC:
                 rows.append((v.name, v.shape, v.size, start))
                 start += v.size
             self._layout_cache = rows
+            self._n_stage_params = start
+            self._param_names = frozenset(name for name, *_ in rows)
         return self._layout_cache
 
     def parameter_vector(self, x0, params: Mapping | None = None,
@@ -227,10 +257,8 @@ class HybridMPC:
         if x0.size != self.stage.nx:
             raise DimensionError(f"x0 must have {self.stage.nx} entries "
                                  f"({', '.join(self.stage.x_labels(0))}), got {x0.size}")
-        if not np.all(np.isfinite(x0)):
-            raise ModelError(f"x0 contains NaN or inf: {x0}")
         P = self._param_matrix(params)
-        nprev = n_previous(self.stage)
+        nprev = self._n_previous
         prev = np.zeros(nprev) if previous is None else np.asarray(previous, float).reshape(-1)
         if prev.size != nprev:
             order = ", ".join(self.previous_names) or \
@@ -238,10 +266,13 @@ class HybridMPC:
             raise DimensionError(
                 f"previous must hold {nprev} value(s), the binaries applied at the last "
                 f"step in this order: {order}; got {prev.size}")
-        if not np.all(np.isfinite(prev)):
+        vec = np.concatenate([x0, P.reshape(-1), prev[:nprev],
+                              (0.0,) if previous is None else (1.0,)])
+        if not np.isfinite(vec).all():      # one check for x0 and previous (P is checked)
+            if not np.isfinite(x0).all():
+                raise ModelError(f"x0 contains NaN or inf: {x0}")
             raise ModelError(f"previous contains NaN or inf: {prev}")
-        on = 0.0 if previous is None else 1.0
-        return np.concatenate([x0, P.reshape(-1), prev[:nprev], [on]])
+        return vec
 
     # ---- solving ------------------------------------------------------------------------
     def miqp(self, x0, params: Mapping | None = None, previous=None) -> MIQP:
@@ -292,7 +323,7 @@ class HybridMPC:
                              warm_start=warm_start, **opts)
         if not sol.ok:
             return sol
-        return replace(sol, variables=self.chain.invert(MIQPPoint(sol.x, pvec)))
+        return evolve(sol, variables=self.chain.invert(MIQPPoint(sol.x, pvec)))
 
     def _options(self, backend: str) -> dict:
         """The backend options of a solve: the controller's, and for ``cbnb`` the solver
@@ -402,6 +433,8 @@ def per_stage(name: str, value, shape: tuple[int, int], N: int) -> np.ndarray:
     """
     size = shape[0] * shape[1]
     a = np.asarray(value, dtype=float)
+    if a.ndim == 1 and a.shape[0] == size:          # the common case: a flat vector
+        return a[None, :]
     if a.shape == shape or (a.size == size and (a.ndim <= 1 or 1 in shape)):
         flat = a.reshape(-1, order="F") if a.ndim == 2 else a.reshape(-1)
         return flat[None, :]

@@ -69,7 +69,13 @@ def _address(arr: np.ndarray, dtype) -> tuple[np.ndarray, int]:
     the address of its data."""
     if arr.dtype != dtype or not arr.flags.c_contiguous:
         arr = np.ascontiguousarray(arr, dtype)
-    return arr, arr.__array_interface__["data"][0]
+    try:        # a third of the time of ``__array_interface__`` (once per array and solve)
+        return arr, ctypes.addressof(_BYTE.from_buffer(arr))
+    except (TypeError, ValueError):     # read-only or empty arrays
+        return arr, arr.__array_interface__["data"][0]
+
+
+_BYTE = ctypes.c_char
 
 
 class _Call:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass
+from functools import cached_property
 
 import casadi as ca
 import numpy as np
@@ -55,12 +56,13 @@ class Var:
     origin: str = "declared"
     unit: str = ""
 
-    @property
+    @cached_property
     def size(self) -> int:
-        """Number of scalar entries."""
+        """Number of scalar entries (cached: the symbol of a frozen ``Var`` never
+        changes, and the per-step parameter path asks for it)."""
         return int(self.sym.numel())
 
-    @property
+    @cached_property
     def shape(self) -> tuple[int, int]:
         """Shape of the symbol (rows, cols)."""
         return (int(self.sym.size1()), int(self.sym.size2()))
