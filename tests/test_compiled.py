@@ -101,6 +101,31 @@ def test_switched_closed_loop_same_commands():
     assert ok >= 10
 
 
+def test_a_fresh_copy_carries_nothing_over():
+    """``HybridMPC.fresh`` (the sweep's models built once per worker): a copy of a
+    controller that has stepped answers as a newly built one, and the original keeps its
+    memory.  Sabotage: let fresh() keep ``_prev`` and ``_warm`` (the first assertion
+    fails; seen)."""
+    _, used = switched_mpcs(4, backend="cbnb")
+    _, params = _Switched._draw(3)
+    x = np.array([1.2, -0.9, 0.3, 0.4])
+    params = dict(params, q_now=x[:2])
+    for _ in range(3):
+        assert used.step(x, params)[1].ok
+    kept = used.memory
+    assert kept[1] is not None
+    copy = used.fresh()
+    assert copy.memory[0] is None and copy.memory[1] is None and copy._solver_memory is None
+    assert used.memory[1] is kept[1] and used._solver_memory is not None
+    _, new = switched_mpcs(4, backend="cbnb")
+    x1 = np.array([1.0, -0.7, 0.2, 0.3])
+    for _ in range(3):
+        (u_copy, s_copy), (u_new, s_new) = copy.step(x1, params), new.step(x1, params)
+        assert s_copy.status is s_new.status and s_copy.cost == s_new.cost
+        np.testing.assert_array_equal(u_copy, u_new)
+        np.testing.assert_array_equal(copy.memory[1], new.memory[1])
+
+
 def _next_state(model, x, sol) -> np.ndarray:
     """The first predicted state of the solution (the model is exact here)."""
     tr = sol.variables
@@ -125,6 +150,19 @@ def test_manipulator_same_miqps(manipulator_steps, which):
     assert len(steps) >= 3
     for x0, p, prev in steps[::3]:
         assert_same_miqp(fast.miqp(x0, p, previous=prev), ref.miqp(x0, p, previous=prev))
+
+
+def test_the_manipulator_setting_compiles_both_miqps(yumi):
+    """``ControllerConfig(compiled=True)`` (``--set compiled=true``) builds the hybrid's
+    main and recovery MIQPs through compiled code, and only then."""
+    from problems.manipulator import ControllerConfig
+    from problems.manipulator.controllers import HybridController
+
+    fast = HybridController(yumi, ControllerConfig(compiled=True, backend="cbnb"))
+    plain = HybridController(yumi, ControllerConfig())
+    assert isinstance(fast.mpc._numeric, CompiledMIQP)
+    assert isinstance(fast.recovery._numeric, CompiledMIQP)
+    assert not isinstance(plain.mpc._numeric, CompiledMIQP)
 
 
 # --------------------------------------------------------------------- the C presolve

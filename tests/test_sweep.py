@@ -1,5 +1,6 @@
 """Monte Carlo sweeps on dask: 200 runs without contact, kill and resume, the report."""
 
+import contextlib
 import json
 import logging
 import os
@@ -271,6 +272,35 @@ def test_tasks_in_threads_of_one_worker_run_one_at_a_time(monkeypatch):
         t.join(10)
     assert sorted(r[0]["run"] for r in out) == [0, 1, 2]
     assert most[0] == 1
+
+
+def test_models_shared_between_runs_give_the_records_of_fresh_builds(monkeypatch):
+    # a worker builds the hybrid's MIQPs once per set of settings and hands out
+    # HybridMPC.fresh copies: runs after others, with the same or other settings in the
+    # same process, must give the records of runs on newly built models.  Sabotage: drop
+    # the settings from the model's key, and the run with d_min = 0.08 gets the model of
+    # d_min = 0.05 (the count of builds fails; seen).
+    from problems.manipulator import hybrid_model
+
+    base = {**SHORT_SETTINGS, "t_max": 1.5}
+    wider = {**base, "cfg": {"d_min": 0.08}}
+    order = [(base, 3), (wider, 3), (base, 4)]   # each leaves the nominal mode
+    monkeypatch.setattr(hybrid_model, "_MODELS", {})
+    built = []
+    real = hybrid_model.manipulator_system
+    monkeypatch.setattr(hybrid_model, "manipulator_system",
+                        lambda *a, **k: built.append(1) or real(*a, **k))
+    shared = [sweep_task(settings, r, ["hybrid"])[0] for settings, r in order]
+    assert len(built) == 4        # main and recovery MIQP, once per setting
+
+    monkeypatch.setattr(hybrid_model, "shared_models", contextlib.nullcontext)
+    for (settings, r), rec in zip(order, shared, strict=True):
+        alone = sweep_task(settings, r, ["hybrid"])[0]
+        assert deterministic_bytes(json.dumps(alone)) == \
+            deterministic_bytes(json.dumps(rec)), (settings["cfg"], r)
+        assert rec["mode_fraction"]["nominal"] < 1.0
+    assert len(built) == 4 + 2 * len(order)
+    assert shared[0]["min_distance_m"] != shared[1]["min_distance_m"]
 
 
 def test_quiet_sweep_prints_no_dask_chatter(tmp_path):

@@ -9,6 +9,7 @@ to the next.
 
 from __future__ import annotations
 
+import copy
 import logging
 from collections.abc import Mapping, Sequence
 
@@ -387,6 +388,17 @@ class HybridMPC:
         self._prev = np.array([V0[i] for i, _, use in self.stage.switching if use])
         modes = sol.x[self.qp.binary].reshape(self.horizon, -1)
         self._warm = np.rint(np.vstack([modes[1:], modes[-1:]])).reshape(-1)
+
+    def fresh(self) -> HybridMPC:
+        """A controller over this one's built solving chain with nothing carried over
+        (no previous binaries, warm start or solver memory): what a new ``HybridMPC`` of
+        the same arguments would be, without building the chain again (a tenth of a
+        second to seconds).  The two share the chain's evaluation buffers, so step them
+        one at a time, never from two threads at once."""
+        new = copy.copy(self)
+        new.backend_options = dict(self.backend_options)
+        new._prev, new._warm, new._solver_memory = None, None, None
+        return new
 
     def reset(self) -> None:
         """Forget the previous step (switching reference, warm start, solver memory)."""

@@ -73,6 +73,12 @@ class ControllerConfig:
         Joint speed below which the arm counts as at rest, rad/s.
     backend : str
         MIQP backend.
+    compiled : bool
+        Build the hybrid controller's per-step MIQPs (main and recovery) through compiled
+        code: the MIQP data function compiled once per machine (cached on disk) and the
+        presolve in C (``toolbox.mpc.HybridMPC(..., compiled=True)``; needs gcc).  The
+        same MIQPs as the Python path (tests/test_compiled.py); with ``backend="cbnb"``
+        it is the fast path of docs/benchmarks.md.
     time_budget : float
         Wall-clock time allowed for one MIQP solve, s, when ``realtime`` is set; beyond it
         the step falls back.  Its outcome depends on the machine and its load.
@@ -175,6 +181,7 @@ class ControllerConfig:
     goal_tolerance: float = 0.01
     rest_tolerance: float = 0.02
     backend: str = "daqp"
+    compiled: bool = False
     time_budget: float = 0.04
     node_budget: int = 400
     realtime: bool = False
@@ -282,8 +289,8 @@ class ControllerConfig:
         return replace(self, **changes)
 
 
-_BOOLS = ("csf_null_space", "stagewise_swept", "braking_terminal", "braking_first",
-          "gate_corrective", "realtime", "shield")
+_BOOLS = ("compiled", "csf_null_space", "stagewise_swept", "braking_terminal",
+          "braking_first", "gate_corrective", "realtime", "shield")
 _INTS = ("N", "max_pairs", "node_budget", "shield_substeps")
 _MAY_BE_INFINITE = ("j_max",)
 _TEXT = ("backend", "one_step_objective", "corrective_limits")

@@ -80,6 +80,8 @@ class HybridController(Controller):
                  **mpc_options) -> None:
         super().__init__(robot, cfg)
         c = self.cfg
+        if c.compiled:
+            mpc_options = {"compiled": True, **mpc_options}
         # the corrective limits bound qd at every stage and the hard acceleration f
         v_lim, a_lim = c.corrective_limits_of(robot)
         self.mpc = manipulator_mpc(robot.q_lower, robot.q_upper, v_lim, a_lim, c,

@@ -16,6 +16,10 @@ under eq. 5, this is eq. 3 with the paper's E scaled by 2/Ts.
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
+import threading
+
 import numpy as np
 
 from toolbox.errors import ModelError
@@ -226,6 +230,50 @@ def manipulator_cost(s: HybridSystem, cfg: ControllerConfig) -> Cost:
 def manipulator_mpc(q_lower, q_upper, v_max, a_max, cfg: ControllerConfig,
                     recovery: bool = False, a_brake=None, **mpc_options) -> HybridMPC:
     """The parametric hybrid MPC, built once (``recovery``: with slacked safety rows;
-    ``a_brake``: braking decelerations of the braking terminal row, rad/s^2)."""
+    ``a_brake``: braking decelerations of the braking terminal row, rad/s^2).
+
+    Inside :func:`shared_models` a model of the same arguments built before in this
+    process is handed out again as :meth:`~toolbox.mpc.HybridMPC.fresh` copy."""
+    key = _model_key(q_lower, q_upper, v_max, a_max, cfg, recovery, a_brake, mpc_options) \
+        if getattr(_SHARING, "depth", 0) else None
+    if key is not None and key in _MODELS:
+        return _MODELS[key].fresh()
     s = manipulator_system(q_lower, q_upper, v_max, a_max, cfg, recovery, a_brake)
-    return HybridMPC(s, manipulator_cost(s, cfg), cfg.N, backend=cfg.backend, **mpc_options)
+    mpc = HybridMPC(s, manipulator_cost(s, cfg), cfg.N, backend=cfg.backend, **mpc_options)
+    if key is not None:
+        if len(_MODELS) >= _MAX_MODELS:
+            _MODELS.clear()
+        _MODELS[key] = mpc
+        return mpc.fresh()
+    return mpc
+
+
+#: Models built inside :func:`shared_models`, by their arguments (this process only).
+_MODELS: dict[tuple, HybridMPC] = {}
+_MAX_MODELS = 16
+_SHARING = threading.local()              # depth of shared_models() blocks, per thread
+
+
+@contextlib.contextmanager
+def shared_models():
+    """Within the block, :func:`manipulator_mpc` builds each model once per process and
+    set of arguments and hands out fresh copies of it (``HybridMPC.fresh``: the same
+    answers as a new build, tests/test_sweep.py): a sweep's worker builds the hybrid's
+    two MIQPs once instead of once per run.  The copies share evaluation buffers, so
+    only callers that step one controller at a time may use it (the sweep's tasks hold
+    :data:`~problems.manipulator.study.output.RUN_LOCK`)."""
+    _SHARING.depth = getattr(_SHARING, "depth", 0) + 1
+    try:
+        yield
+    finally:
+        _SHARING.depth -= 1
+
+
+def _model_key(q_lower, q_upper, v_max, a_max, cfg, recovery, a_brake, mpc_options):
+    def arr(a):
+        return None if a is None else tuple(np.asarray(a, float).reshape(-1).tolist())
+
+    settings = tuple((f.name, getattr(cfg, f.name)) for f in dataclasses.fields(cfg)
+                     if f.compare)
+    return (arr(q_lower), arr(q_upper), arr(v_max), arr(a_max), settings, bool(recovery),
+            arr(a_brake), repr(sorted(mpc_options.items())))

@@ -149,7 +149,10 @@ def sweep_task(settings: dict, run: int, controllers: list[str]) -> list[dict]:
     run one after the other (:data:`.output.RUN_LOCK`): give a dask worker more
     processes, not more threads (``dask worker ADDRESS --nworkers K --nthreads 1``).
     """
-    with output.RUN_LOCK, quiet_loggers("problems", "toolbox"):   # fault details: record
+    from ..hybrid_model import shared_models
+
+    # one run at a time per process; the hybrid's MIQPs built once per worker
+    with output.RUN_LOCK, quiet_loggers("problems", "toolbox"), shared_models():
         return _sweep_records(settings, run, controllers)
 
 
