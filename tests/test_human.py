@@ -280,3 +280,34 @@ def test_random_reach_targets_are_checked_as_written():
 
     sc = random_scenario(2202, duration=12.0)
     assert sc.spec["arms"]["left"], "the reach that failed is in the script"
+
+
+def test_the_bounds_check_in_windows_gives_the_verdict_of_one_pass():
+    """The random generator's check (``first_violation``: 2 s windows, the first that
+    shows a violation raises) evaluates every instant of the grid as one call does and
+    reaches the same verdict.  Sabotage: skip the last window, and seeds whose script
+    breaks its bounds after 28 s pass (seen)."""
+    from robots.human.scenario import _CHECK_DT, build_scenario
+
+    verdicts = {False: [], True: []}
+    for seed in range(12):
+        spec = random_scenario_spec(seed, duration=30.0)
+        for windows in (False, True):
+            try:
+                build_scenario(spec, check_until=30.0, first_violation=windows)
+                verdicts[windows].append(None)
+            except ScenarioError as err:
+                assert "above the bound" in str(err)
+                verdicts[windows].append(float(str(err).split("at t = ")[1].split(" s")[0]))
+    assert [v is None for v in verdicts[True]] == [v is None for v in verdicts[False]]
+    late = [t for t in verdicts[False] if t is not None and t > 28.0]
+    assert late and 0 < verdicts[False].count(None) < 12
+    for early, full in zip(verdicts[True], verdicts[False], strict=True):
+        assert early is None or early <= full + 1e-9      # the first window, not the worst
+    # every instant evaluated in a window equals its value in one call
+    sc = build_scenario(random_scenario_spec(8, duration=30.0), check_until=30.0)
+    t = np.arange(0.0, 30.0 + _CHECK_DT / 2, _CHECK_DT)
+    whole = sc.state(t)
+    part = sc.state(t[400:800])
+    for name in ("P0", "P1", "V0", "V1"):
+        np.testing.assert_array_equal(getattr(part, name), getattr(whole, name)[400:800])

@@ -192,7 +192,7 @@ def random_scenario(
                                     floor_height=floor_height, workspace=workspace,
                                     stretch=stretch)
         try:
-            return build_scenario(spec, check_until=duration)
+            return build_scenario(spec, check_until=duration, first_violation=True)
         except ScenarioError as err:
             if "above the bound" not in str(err):
                 raise

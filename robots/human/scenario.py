@@ -52,6 +52,7 @@ PHYSICAL_LIMITS = {"v_max_body": 2.5, "v_max_arms": 5.0, "a_max": 20.0}
 # Time step (s) of the check that the script stays within its own bounds.
 _CHECK_DT = 0.005
 _FD_STEP = 1e-4
+_FIRST_WINDOW_S = 2.0       # the windows of build_scenario(first_violation=True)
 
 _TOP_KEYS = {"format", "name", "description", "notes", "duration", "floor_height", "table",
              "robot_base", "bounds", "pelvis", "torso", "arms"}
@@ -396,11 +397,23 @@ def _parse_arms(label: str, value: Any, model: HumanModel, pelvis: KeyframeTrack
 
 # ------------------------------------------------------------------------------ validation
 
-def _check_bounds(label: str, sc: Scenario, t_end: float) -> None:
+def _check_bounds(label: str, sc: Scenario, t_end: float, window: float | None = None) -> None:
     """The script must obey the bounds it declares, or the controller's swept volumes lie:
-    checked over [0, ``t_end``], the whole script (a run may outlast ``duration``)."""
+    checked over [0, ``t_end``], the whole script (a run may outlast ``duration``).
+
+    The error names the worst instant of the grid; with ``window`` (s) the grid is
+    checked in windows of that length in turn and the first window with a violation
+    raises, naming its worst instant: the same grid and the same verdict (every instant
+    is evaluated as in one call: tests/test_human.py), sooner for a script that fails
+    early (the random generator, which only retries slower timings)."""
     t = np.arange(0.0, t_end + _CHECK_DT / 2, _CHECK_DT)
     v_max, a_max = sc.bounds.per_capsule(sc.model.names)
+    step = t.size if window is None else max(1, int(round(window / _CHECK_DT)))
+    for k in range(0, t.size, step):
+        _check_bounds_on(label, sc, t[k:k + step], v_max, a_max)
+
+
+def _check_bounds_on(label: str, sc: Scenario, t: np.ndarray, v_max, a_max) -> None:
     s = sc.state(t)
     ahead, behind = sc.state(t + _FD_STEP), sc.state(t - _FD_STEP)
     for end, V, Va, Vb in (("axis start", s.V0, ahead.V0, behind.V0),
@@ -457,10 +470,13 @@ def scenario_from_dict(spec: Mapping[str, Any], name: str | None = None) -> Scen
 
 
 def build_scenario(spec: Mapping[str, Any], name: str | None = None,
-                   check_until: float | None = None) -> Scenario:
+                   check_until: float | None = None,
+                   first_violation: bool = False) -> Scenario:
     """:func:`scenario_from_dict`, with the bounds and the table checked over
     ``[0, check_until]`` (s) only when ``check_until`` is given (the random generator's
-    duration); None checks the whole script."""
+    duration); None checks the whole script.  ``first_violation``: a script above its
+    bounds fails at the first 2 s window that shows it (the same verdict, sooner; the
+    message names that window's worst instant, not the script's)."""
     label = str(spec.get("name", name or "<dict>")) if isinstance(spec, Mapping) else "<?>"
     spec = _mapping(label, "the scenario", spec, {"bounds", "pelvis"}, _TOP_KEYS)
     if "format" in spec and spec["format"] != FORMAT:
@@ -489,7 +505,7 @@ def build_scenario(spec: Mapping[str, Any], name: str | None = None,
                   base_yaw, table, dict(spec), pelvis, torso, arms,
                   float("inf") if check_until is None else t_end)
     _check_table(label, sc, t_end)
-    _check_bounds(label, sc, t_end)
+    _check_bounds(label, sc, t_end, _FIRST_WINDOW_S if first_violation else None)
     return sc
 
 
