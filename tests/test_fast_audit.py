@@ -61,3 +61,38 @@ def _pinocchio_numpy_distance(robot, q0, qd0, u, human, t, Ts, substeps=5):
         best = min(best, float(pairwise_capsule_distance(P0, P1, R, h.P0, h.P1,
                                                          h.radii).distance.min()))
     return best
+
+
+def test_the_compiled_audit_gives_the_bits_of_the_virtual_machine(yumi):
+    """The audit's instants function runs compiled where gcc is found
+    (``compiled_or_interpreted``, about 4 times faster) and must give CasADi's virtual
+    machine's numbers bit for bit: the records of a sweep may not depend on whether the
+    machine has a compiler.  Sabotage: compile it with ``-ffast-math`` instead of
+    ``-ffp-contract=off`` (bits differ; seen)."""
+    from problems.manipulator.study.audit import _InstantsAudit
+    from toolbox.backends.native import compiler
+
+    if compiler() is None:
+        pytest.skip("no C compiler: the audit runs on the virtual machine")
+    fast = _InstantsAudit(yumi, 9)
+    interpreted = _interpreted_audit(yumi)
+    assert fast._fun.class_name() == "External"          # the compiled library
+    assert interpreted._fun.class_name() == "Map"
+    rng = np.random.default_rng(5)
+    Q = rng.uniform(yumi.q_lower, yumi.q_upper, size=(6, yumi.n))
+    P0 = rng.normal(scale=0.5, size=(6, 9, 3))
+    P1 = P0 + rng.normal(scale=0.2, size=(6, 9, 3))
+    P1[:, 0] = P0[:, 0]                                  # a degenerate segment
+    for k in range(40):
+        got = fast(Q, P0 + 0.01 * k, P1 - 0.01 * k).copy()
+        want = interpreted(Q, P0 + 0.01 * k, P1 - 0.01 * k)
+        assert np.array_equal(got, want), k
+
+
+def _interpreted_audit(robot):
+    from unittest import mock
+
+    from problems.manipulator.study import audit
+
+    with mock.patch.object(audit, "compiled_or_interpreted", lambda fn: fn):
+        return audit._InstantsAudit(robot, 9)

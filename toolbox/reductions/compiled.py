@@ -47,9 +47,10 @@ log = logging.getLogger(__name__)
 #: Flags for the generated data functions.  They are long straight-line code, on which
 #: gcc's global common-subexpression passes take most of the compile time for little
 #: speed (manipulator, N = 5: -O2 78 s and 2.4 us a call, these flags 13 s and 2.3 us,
-#: -O0 12 s and 13 us, on the loaded 2-core machine).
-FUNCTION_FLAGS = ("-O2", "-fno-gcse", "-fno-tree-pre", "-fno-schedule-insns2", "-fPIC",
-                  "-shared")
+#: -O0 12 s and 13 us, on the loaded 2-core machine).  ``-ffp-contract=off``: no fused
+#: multiply-adds where the target has them (the virtual machine's rounding, on any CPU).
+FUNCTION_FLAGS = ("-O2", "-fno-gcse", "-fno-tree-pre", "-fno-schedule-insns2",
+                  "-ffp-contract=off", "-fPIC", "-shared")
 
 
 def compiled_function(fn: ca.Function) -> ca.Function:
@@ -87,6 +88,36 @@ def compiled_function(fn: ca.Function) -> ca.Function:
                                  f"{(run.stdout + run.stderr)[-2000:]}")
             os.replace(out, target)
     return ca.external(fn.name(), str(target))
+
+
+def compiled_or_interpreted(fn: ca.Function) -> ca.Function:
+    """``fn`` compiled (:func:`compiled_function`) where a C compiler is found, else
+    ``fn`` itself (CasADi's virtual machine), with one log line saying why.
+
+    For evaluators whose numbers must not depend on the path: the generated C performs
+    the virtual machine's floating-point operations in its order (no contraction into
+    fused multiply-adds, ``-ffp-contract=off``), so both give the same bits (checked for
+    the audit and the capsule distances in tests/test_fast_audit.py)."""
+    from ..backends.native import compiler
+
+    if compiler() is None:
+        _say_once(f"no C compiler: {fn.name()} runs on CasADi's virtual machine (slower, "
+                  "the same numbers)")
+        return fn
+    try:
+        return compiled_function(fn)
+    except ModelError as err:
+        _say_once(f"{fn.name()} runs on CasADi's virtual machine: {err}")
+        return fn
+
+
+_SAID: set[str] = set()
+
+
+def _say_once(text: str) -> None:
+    if text not in _SAID:
+        _SAID.add(text)
+        log.info(text)
 
 
 class CompiledMIQP:

@@ -33,6 +33,7 @@ import numpy as np
 
 from robots.robot import snapshot_points
 from toolbox.geometry import axis_distances_sx, fast_pairwise_capsule_distance
+from toolbox.reductions.compiled import compiled_or_interpreted
 
 __all__ = ["SUBSTEPS", "REST_SPEED_MPS", "BODY_REGION_MASS_KG", "DEFAULT_MOVING_MASS_KG",
            "Contact", "distance_at", "true_distance", "true_distance_reference", "robot_speed",
@@ -121,7 +122,7 @@ class _InstantsAudit:
         A = ca.vertcat(P[:, :nc], P[:, nc:2 * nc])           # columns (start; end)
         B = ca.SX.sym("B", 6, n_human)
         one = ca.Function("audit_instant", [q, B], [axis_distances_sx(A, B)])
-        fun = one.map(k)
+        fun = compiled_or_interpreted(one.map(k))
         self.radii = np.array([c.radius for c in robot.capsules])     # m
         self._Q = np.zeros((k, robot.n))                       # column-major (n, k)
         self._B = np.zeros((k, n_human, 6))                    # (6, nh k)
