@@ -16,7 +16,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from . import backends
-from .backends._solution import evolve
+from .backends import evolve
 from .errors import DimensionError, ModelError
 from .hybrid.cost import Cost
 from .hybrid.system import HybridSystem

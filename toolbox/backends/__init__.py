@@ -48,7 +48,7 @@ from ._solution import evolve, with_timing
 from .certify import certify
 
 __all__ = ["BACKENDS", "BackendInfo", "solve", "available_backends", "backend_status",
-           "register", "miqp_backends"]
+           "register", "miqp_backends", "evolve"]
 
 
 @dataclass(frozen=True)
