@@ -2,7 +2,10 @@
 person, the 1000-run estimate, and the scaling from 1 to 2 dask workers.
 
     python benchmarks/sweep_speed.py [--runs 6] [--controller hybrid] [--t-max 30]
-                                     [--dask-runs 20] [--skip-dask]
+                                     [--dask-runs 20] [--skip-dask] [--set NAME=VALUE ...]
+
+``--set`` passes controller settings to both parts, as ``hmpc sweep --set`` does (the
+fast path: ``--set backend=cbnb --set compiled=true``).
 
 1. In this process: ``sweep_task`` (the function every dask worker runs) on runs
    0..runs-1 of the default random scenarios (30 s scripts, ``--t-max`` s episodes),
@@ -34,22 +37,23 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def settings(t_max: float) -> dict:
+def settings(t_max: float, sets: tuple[str, ...] = ()) -> dict:
     """The sweep's settings for the default options (``hmpc sweep`` without flags but
-    ``--t-max``)."""
+    ``--t-max`` and ``--set``)."""
     from problems.manipulator.study.sweep import _parser, settings_from_args
 
     args = _parser().parse_args(["manipulator", "--runs", "1", "--out", "unused",
-                                 "--t-max", str(t_max)])
+                                 "--t-max", str(t_max),
+                                 *[a for s in sets for a in ("--set", s)]])
     return settings_from_args(args)
 
 
-def per_run(runs: int, controller: str, t_max: float) -> None:
+def per_run(runs: int, controller: str, t_max: float, sets: tuple[str, ...] = ()) -> None:
     from problems.manipulator.study.records import deterministic_bytes
     from problems.manipulator.study.sweep import sweep_task
 
     run_module = importlib.import_module("problems.manipulator.study.run")
-    cfg = settings(t_max)
+    cfg = settings(t_max, sets)
     sweep_task(cfg, 0, [controller])                     # imports, generated functions
     times: dict[bool, list[float]] = {False: [], True: []}
     same = 0
@@ -73,13 +77,15 @@ def per_run(runs: int, controller: str, t_max: float) -> None:
           f"apart from timing: {same} of {runs} runs")
 
 
-def dask_scaling(runs: int, controller: str, t_max: float) -> None:
+def dask_scaling(runs: int, controller: str, t_max: float,
+                 sets: tuple[str, ...] = ()) -> None:
     walls = {}
     for workers in (1, 2):
         with tempfile.TemporaryDirectory() as tmp:
             cmd = [sys.executable, "-m", "problems.manipulator.study.sweep", "manipulator",
                    "--runs", str(runs), "--controllers", controller, "--t-max", str(t_max),
-                   "--workers", str(workers), "--out", str(Path(tmp) / "sweep"), "--quiet"]
+                   "--workers", str(workers), "--out", str(Path(tmp) / "sweep"), "--quiet",
+                   *[a for s in sets for a in ("--set", s)]]
             t0 = time.perf_counter()
             done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
             walls[workers] = time.perf_counter() - t0
@@ -99,16 +105,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--t-max", type=float, default=30.0)
     ap.add_argument("--dask-runs", type=int, default=20)
     ap.add_argument("--skip-dask", action="store_true")
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                    help="a controller setting for both parts (repeatable)")
     args = ap.parse_args(argv)
+    sets = tuple(args.set)
     print(f"load average before: {os.getloadavg()}")
     if args.runs > 0:                                  # --runs 0: the dask part only
         print(f"sweep_task, {args.controller}, {args.runs} runs of {args.t_max} s "
-              "(in process):")
-        per_run(args.runs, args.controller, args.t_max)
+              f"(in process), settings {list(sets) or 'default'}:")
+        per_run(args.runs, args.controller, args.t_max, sets)
         print(f"load average: {os.getloadavg()}")
     if not args.skip_dask:
         print(f"hmpc sweep, {args.dask_runs} runs of {args.controller}:")
-        dask_scaling(args.dask_runs, args.controller, args.t_max)
+        dask_scaling(args.dask_runs, args.controller, args.t_max, sets)
         print(f"load average after: {os.getloadavg()}")
     return 0
 
