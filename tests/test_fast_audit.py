@@ -96,3 +96,20 @@ def _interpreted_audit(robot):
 
     with mock.patch.object(audit, "compiled_or_interpreted", lambda fn: fn):
         return audit._InstantsAudit(robot, 9)
+
+
+def test_without_a_compiler_the_audit_runs_interpreted(yumi, monkeypatch, caplog):
+    """No gcc: the audit keeps CasADi's virtual machine (the same numbers, test above)
+    and says so once in the log, instead of failing the run."""
+    import logging
+
+    from problems.manipulator.study.audit import _InstantsAudit
+    from toolbox.backends import native
+    from toolbox.reductions import compiled
+
+    monkeypatch.setattr(native, "compiler", lambda: None)
+    monkeypatch.setattr(compiled, "_SAID", set())
+    with caplog.at_level(logging.INFO, logger="toolbox.reductions.compiled"):
+        audit = _InstantsAudit(yumi, 9)
+    assert audit._fun.class_name() == "Map"
+    assert "no C compiler" in caplog.text

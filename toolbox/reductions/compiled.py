@@ -97,7 +97,7 @@ def compiled_or_interpreted(fn: ca.Function) -> ca.Function:
     For evaluators whose numbers must not depend on the path: the generated C performs
     the virtual machine's floating-point operations in its order (no contraction into
     fused multiply-adds, ``-ffp-contract=off``), so both give the same bits (checked for
-    the audit and the capsule distances in tests/test_fast_audit.py)."""
+    the audit in tests/test_fast_audit.py)."""
     from ..backends.native import compiler
 
     if compiler() is None:
