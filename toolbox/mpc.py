@@ -247,7 +247,6 @@ class HybridMPC:
                 rows.append((v.name, v.shape, v.size, start))
                 start += v.size
             self._layout_cache = rows
-            self._n_stage_params = start
             self._param_names = frozenset(name for name, *_ in rows)
         return self._layout_cache
 
