@@ -26,6 +26,7 @@ from numpy.typing import ArrayLike, NDArray
 from toolbox.geometry import SweptCapsules, swept_capsules
 
 from ..errors import ScenarioError
+from .compiled import capsule_velocities
 from .model import ARM_CAPSULES, ARM_JOINTS, JOINT_RANGES, REST_ARM, HumanModel, check_arm_angles
 from .motion import KeyframeTrack
 
@@ -397,7 +398,8 @@ def _parse_arms(label: str, value: Any, model: HumanModel, pelvis: KeyframeTrack
 
 # ------------------------------------------------------------------------------ validation
 
-def _check_bounds(label: str, sc: Scenario, t_end: float, window: float | None = None) -> None:
+def _check_bounds(label: str, sc: Scenario, t_end: float, window: float | None = None,
+                  compiled: bool = True) -> None:
     """The script must obey the bounds it declares, or the controller's swept volumes lie:
     checked over [0, ``t_end``], the whole script (a run may outlast ``duration``).
 
@@ -405,19 +407,35 @@ def _check_bounds(label: str, sc: Scenario, t_end: float, window: float | None =
     checked in windows of that length in turn and the first window with a violation
     raises, naming its worst instant: the same grid and the same verdict (every instant
     is evaluated as in one call: tests/test_human.py), sooner for a script that fails
-    early (the random generator, which only retries slower timings)."""
+    early (the random generator, which only retries slower timings).  ``compiled``: the
+    velocities from :mod:`robots.human.compiled` (the default), else from ``sc.state``
+    (the reference; the same verdict, tests/test_human_compiled.py)."""
     t = np.arange(0.0, t_end + _CHECK_DT / 2, _CHECK_DT)
     v_max, a_max = sc.bounds.per_capsule(sc.model.names)
     step = t.size if window is None else max(1, int(round(window / _CHECK_DT)))
     for k in range(0, t.size, step):
-        _check_bounds_on(label, sc, t[k:k + step], v_max, a_max)
+        _check_bounds_on(label, sc, t[k:k + step], v_max, a_max, compiled)
 
 
-def _check_bounds_on(label: str, sc: Scenario, t: np.ndarray, v_max, a_max) -> None:
-    s = sc.state(t)
-    ahead, behind = sc.state(t + _FD_STEP), sc.state(t - _FD_STEP)
-    for end, V, Va, Vb in (("axis start", s.V0, ahead.V0, behind.V0),
-                           ("axis end", s.V1, ahead.V1, behind.V1)):
+def _end_point_velocities(sc: Scenario, t: np.ndarray, compiled: bool = True):
+    """Velocities (m/s) of the capsule axis ends at ``t``, ``t + h`` and ``t - h``: three
+    pairs ``(V0, V1)`` of arrays (k, 9, 3).  ``compiled``: from the script's coordinates
+    through :mod:`robots.human.compiled` (scene frame, about 10 times faster); else from
+    ``sc.state`` (robot base frame), the reference.  Both frames give the same norms."""
+    if not compiled:
+        return [(s.V0, s.V1) for s in (sc.state(t), sc.state(t + _FD_STEP),
+                                        sc.state(t - _FD_STEP))]
+    q, qdot = sc.pose(np.concatenate([t, t + _FD_STEP, t - _FD_STEP]))
+    V0, V1 = capsule_velocities(sc.model.body)(q, qdot)
+    k = t.size
+    return [(V0[i * k:(i + 1) * k], V1[i * k:(i + 1) * k]) for i in range(3)]
+
+
+def _check_bounds_on(label: str, sc: Scenario, t: np.ndarray, v_max, a_max,
+                     compiled: bool = True) -> None:
+    now, ahead, behind = _end_point_velocities(sc, t, compiled)
+    for e, end in enumerate(("axis start", "axis end")):
+        V, Va, Vb = now[e], ahead[e], behind[e]
         speed = np.linalg.norm(V, axis=-1)
         acc = np.linalg.norm(Va - Vb, axis=-1) / (2.0 * _FD_STEP)
         # Between samples the speed can exceed the sampled maximum by at most a_max dt / 2.
