@@ -333,3 +333,34 @@ def test_generated_pairwise_distance_equals_the_numpy_reference():
         separated = ref.distance + RA[:, None] + RB[None] > 1e-6
         np.testing.assert_allclose(got.normal[separated], ref.normal[separated], atol=1e-9)
         np.testing.assert_allclose(np.linalg.norm(got.normal, axis=-1), 1.0, atol=1e-12)
+
+
+def test_the_generated_distance_fields_are_the_documented_formulas_bit_for_bit():
+    """Every field of the generated distance, compiled and on CasADi's virtual machine,
+    is the formula of :class:`CapsuleDistance` evaluated in numpy from its distance,
+    ``s``, ``t`` and ``normal``, to the last bit (the records of a closed loop do not
+    depend on whether the machine has a compiler, nor changed when the fields moved into
+    the generated code).  Sabotage: the distance as ``axis distance - (ra + rb)``, fails
+    (seen)."""
+    from toolbox.geometry import PairwiseCapsuleDistance
+
+    rng = np.random.default_rng(11)
+    c, vm = PairwiseCapsuleDistance(4, 9), PairwiseCapsuleDistance(4, 9, compiled=False)
+    for _ in range(50):
+        A0, B0 = rng.normal(size=(4, 3)), rng.normal(size=(9, 3))
+        A1, B1 = A0 + rng.normal(size=(4, 3)), B0 + rng.normal(size=(9, 3))
+        RA, RB = rng.uniform(0.01, 0.1, 4), rng.uniform(0.01, 0.2, 9)
+        got, ref = c(A0, A1, RA, B0, B1, RB), vm(A0, A1, RA, B0, B1, RB)
+        for a, b in zip(got, ref, strict=True):
+            np.testing.assert_array_equal(a, b)
+            assert a.flags.c_contiguous
+        axis_a = A0[:, None] + got.s[..., None] * (A1 - A0)[:, None]
+        axis_b = B0[None] + got.t[..., None] * (B1 - B0)[None]
+        v = axis_b - axis_a                       # |v| summed as CasADi's norm_2 does
+        axis_dist = np.sqrt((v[..., 0] * v[..., 0] + v[..., 1] * v[..., 1])
+                            + v[..., 2] * v[..., 2])
+        np.testing.assert_array_equal(got.axis_a, axis_a)
+        np.testing.assert_array_equal(got.axis_b, axis_b)
+        np.testing.assert_array_equal(got.p_a, axis_a + RA[:, None, None] * got.normal)
+        np.testing.assert_array_equal(got.p_b, axis_b - RB[None, :, None] * got.normal)
+        np.testing.assert_array_equal(got.distance, axis_dist - RA[:, None] - RB[None])

@@ -2,10 +2,13 @@
 
 The same quantities as :func:`toolbox.geometry.pairwise_capsule_distance`, for fixed
 numbers of capsules on each side, computed by Ericson's clamped closest-point algorithm
-(Real-Time Collision Detection, 5.1.9) written in SX with ``if_else`` and evaluated
-through a preallocated buffer: some ten microseconds for 4 x 9 pairs, instead of
-a fraction of a millisecond for the general vectorised numpy version.  The numpy version
-stays the reference (tests compare both, parallel and crossing segments included).
+(Real-Time Collision Detection, 5.1.9) written in SX with ``if_else``, every field of
+:class:`CapsuleDistance` in one generated function, compiled where gcc is found (one
+build of a few seconds per pair of sizes, cached on disk) and evaluated through a
+preallocated buffer: about 18 us a call for YuMi's 4 x 9 pairs (the virtual machine
+with the closest points formed in numpy took 65 us), instead of a fraction of a
+millisecond for the general vectorised numpy version.  The numpy version stays the
+reference (tests compare both, parallel and crossing segments included).
 """
 
 from __future__ import annotations
@@ -58,51 +61,77 @@ def _normal(pa, pb, a0, a1, b0, b1):
     return ca.if_else(nv > 1e-12, v / ca.if_else(nv > 0, nv, 1.0), fallback)
 
 
+#: The fields of :class:`CapsuleDistance`, in its order, and their sizes per pair.
+_FIELDS = (("distance", 1), ("p_a", 3), ("p_b", 3), ("normal", 3), ("axis_a", 3),
+           ("axis_b", 3), ("s", 1), ("t", 1))
+
+
 class PairwiseCapsuleDistance:
     """Callable ``(A0, A1, RA, B0, B1, RB) -> CapsuleDistance`` with fields (na, nb, ...).
+
+    Every field is computed in one call of a generated function, compiled where gcc is
+    found (:func:`toolbox.reductions.compiled.compiled_or_interpreted`: the same bits as
+    CasADi's virtual machine, which runs it otherwise), written into one buffer that each
+    call copies once: the fields are contiguous arrays of their own.
 
     Parameters
     ----------
     na, nb : int
         Numbers of capsules on each side (fixed: the function is generated for them).
+    compiled : bool, optional
+        False keeps the function on CasADi's virtual machine.
     """
 
-    def __init__(self, na: int, nb: int) -> None:
+    def __init__(self, na: int, nb: int, compiled: bool = True) -> None:
+        from ..reductions.compiled import compiled_or_interpreted
+
         self.na, self.nb = int(na), int(nb)
         A = ca.SX.sym("A", 6, self.na)      # columns: a0 (3), a1 (3)
         B = ca.SX.sym("B", 6, self.nb)
-        outs = []
+        RA, RB = ca.SX.sym("RA", self.na), ca.SX.sym("RB", self.nb)
+        cols: dict[str, list] = {name: [] for name, _ in _FIELDS}
         for i in range(self.na):
             a0, a1 = A[:3, i], A[3:, i]
             for j in range(self.nb):
                 b0, b1 = B[:3, j], B[3:, j]
                 dist, s, t, n = segment_distance_sx(a0, a1, b0, b1)
-                outs.append(ca.vertcat(dist, s, t, n))
-        fun = ca.Function("pairwise_capsule_distance", [A, B], [ca.horzcat(*outs)])
-        self._fun = fun
-        self._A = np.zeros(6 * self.na)
-        self._B = np.zeros(6 * self.nb)
-        self._out = np.zeros(6 * self.na * self.nb)
-        self._buf, self._trigger = fun.buffer()
-        self._buf.set_arg(0, memoryview(self._A))
-        self._buf.set_arg(1, memoryview(self._B))
-        self._buf.set_res(0, memoryview(self._out))
+                # the closest axis points as segment_distance_sx forms them
+                axis_a, axis_b = a0 + s * (a1 - a0), b0 + t * (b1 - b0)
+                for name, value in (("distance", (dist - RA[i]) - RB[j]),
+                                    ("p_a", axis_a + RA[i] * n), ("p_b", axis_b - RB[j] * n),
+                                    ("normal", n), ("axis_a", axis_a), ("axis_b", axis_b),
+                                    ("s", s), ("t", t)):
+                    cols[name].append(value)
+        outs = [ca.horzcat(*cols[name]) for name, _ in _FIELDS]   # (size, na nb) each
+        fun = ca.Function("pairwise_capsule_distance", [A, B, RA, RB], outs)
+        self._fun = compiled_or_interpreted(fun) if compiled else fun
+        pairs = self.na * self.nb
+        self._A = np.zeros((self.na, 6))                # column-major (6, na)
+        self._B = np.zeros((self.nb, 6))
+        self._RA, self._RB = np.zeros(self.na), np.zeros(self.nb)
+        self._flat = np.zeros(pairs * sum(size for _, size in _FIELDS))
+        self._views, offset = [], 0
+        for _, size in _FIELDS:
+            self._views.append((offset, pairs * size,
+                                (self.na, self.nb) + ((size,) if size > 1 else ())))
+            offset += pairs * size
+        self._buf, self._trigger = self._fun.buffer()
+        for k, arr in enumerate((self._A, self._B, self._RA, self._RB)):
+            self._buf.set_arg(k, memoryview(arr.reshape(-1)))
+        for k, (start, size, _) in enumerate(self._views):
+            self._buf.set_res(k, memoryview(self._flat[start:start + size]))
 
     def __call__(self, A0, A1, RA, B0, B1, RB) -> CapsuleDistance:
-        A0, A1, B0, B1 = (np.asarray(x, float) for x in (A0, A1, B0, B1))
-        self._A.reshape(self.na, 6)[:] = np.hstack([A0, A1])
-        self._B.reshape(self.nb, 6)[:] = np.hstack([B0, B1])
+        """Distances and closest points of every pair (capsule i of A, capsule j of B):
+        axis end points ``A0, A1`` (na, 3), ``B0, B1`` (nb, 3) and radii ``RA`` (na,),
+        ``RB`` (nb,), m."""
+        self._A[:, :3], self._A[:, 3:] = A0, A1
+        self._B[:, :3], self._B[:, 3:] = B0, B1
+        self._RA[:], self._RB[:] = RA, RB
         self._trigger()
-        out = self._out.reshape(self.na, self.nb, 6)
-        axis_dist, s, t, normal = out[..., 0], out[..., 1], out[..., 2], out[..., 3:]
-        RA, RB = np.asarray(RA, float), np.asarray(RB, float)
-        axis_a = A0[:, None] + s[..., None] * (A1 - A0)[:, None]
-        axis_b = B0[None] + t[..., None] * (B1 - B0)[None]
-        distance = axis_dist - RA[:, None] - RB[None, :]
-        p_a = axis_a + RA[:, None, None] * normal
-        p_b = axis_b - RB[None, :, None] * normal
-        return CapsuleDistance(distance, p_a, p_b, normal.copy(), axis_a, axis_b, s.copy(),
-                               t.copy())
+        flat = self._flat.copy()
+        return CapsuleDistance(*(flat[start:start + size].reshape(shape)
+                                 for start, size, shape in self._views))
 
 
 def segment_distance_sx(a0, a1, b0, b1):
