@@ -364,3 +364,15 @@ def test_the_generated_distance_fields_are_the_documented_formulas_bit_for_bit()
         np.testing.assert_array_equal(got.p_a, axis_a + RA[:, None, None] * got.normal)
         np.testing.assert_array_equal(got.p_b, axis_b - RB[None, :, None] * got.normal)
         np.testing.assert_array_equal(got.distance, axis_dist - RA[:, None] - RB[None])
+
+
+def test_row_norms_are_numpys_norms_to_the_last_bit():
+    """The control loop's norms (``row_norms``, without ``np.linalg.norm``'s dispatch)
+    give numpy's bits, so the records did not change with them.  Sabotage: the norm
+    as ``np.sqrt(np.einsum("...i,...i", v, v))``, fails (seen)."""
+    from toolbox.geometry import row_norms
+
+    rng = np.random.default_rng(5)
+    for shape in ((9, 3), (4, 9, 3), (200, 7), (3,), (0, 3)):
+        v = rng.normal(size=shape) * 10.0 ** rng.integers(-8, 8, size=shape)
+        np.testing.assert_array_equal(row_norms(v), np.linalg.norm(v, axis=-1))

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from toolbox.geometry import swept_capsules
+from toolbox.geometry import row_norms, swept_capsules
 
 from .config import ControllerConfig
 from .trajectory import TrajectoryGenerator, braking
@@ -40,8 +40,8 @@ class Command:
 def human_bounds(human) -> tuple[np.ndarray, bool]:
     """Speed bounds to assume (m/s): the declared ones, raised to the measured speed when
     the human moves faster than assumed (the event is logged and reported)."""
-    speed = np.maximum(np.linalg.norm(human.V0, axis=-1), np.linalg.norm(human.V1, axis=-1))
-    if np.all(speed <= human.v_max * (1 + 1e-9) + 1e-9):
+    speed = np.maximum(row_norms(human.V0), row_norms(human.V1))
+    if (speed <= human.v_max * (1 + 1e-9) + 1e-9).all():
         return human.v_max, False
     log.warning("human faster than the assumed bound (%.2f m/s); swept volumes enlarged",
                 float(speed.max()))

@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from toolbox.geometry import row_norms
+
 from .config import ControllerConfig
 from .safety import RobotGeometry, SafetyRows
 
@@ -30,11 +32,11 @@ def safety_field_torque(geo: RobotGeometry, rows: SafetyRows, qd: np.ndarray,
     dist = rows.distances
     d = np.maximum(dist.distance, 0.01)
     magnitude = np.maximum(1.0 / d - 1.0 / cfg.csf_range, 0.0)
-    if not np.any(magnitude > 0):
+    if not (magnitude > 0).any():
         return np.zeros(geo.J0.shape[2])
     Jp = rows.jacobians                                  # (nr, nh, 3, n)
     v = Jp @ qd                                          # (nr, nh, 3)
-    speed = np.linalg.norm(v, axis=-1)
+    speed = row_norms(v)
     cos = np.where(speed > 1e-9, np.einsum("ijk,ijk->ij", v, dist.normal) /
                    np.maximum(speed, 1e-9), 0.0)
     kinetic = (cfg.csf_gamma + cos) / (cfg.csf_gamma + 1.0)
@@ -56,8 +58,8 @@ def dodge_configuration(q: np.ndarray, qd: np.ndarray, x: np.ndarray, x_target: 
     if cfg.csf_null_space:
         q_csf = q_csf - Jp @ (J_ee @ q_csf)
     dq = Jp @ step + q_csf
-    big = np.max(np.abs(dq))
+    big = np.abs(dq).max()
     if big > cfg.dodge_step:
         dq *= cfg.dodge_step / big
     margin = 1e-3
-    return np.clip(q + dq, q_lower + margin, q_upper - margin)
+    return np.minimum(np.maximum(q + dq, q_lower + margin), q_upper - margin)   # np.clip

@@ -38,6 +38,8 @@ class TrajectoryGenerator:
         self.inp.max_velocity = self.v_max.tolist()
         self.inp.max_acceleration = self.a_max.tolist()
         self.inp.max_jerk = self.j_max.tolist()
+        self._v_tol = self.v_max + 1e-9
+        self._zeros = [0.0] * self.n
 
     def plan(self, q, qd, q_target) -> Trajectory:
         """Time-optimal trajectory from (q, qd) to q_target at rest."""
@@ -45,11 +47,12 @@ class TrajectoryGenerator:
         inp.current_position = np.asarray(q, float).tolist()
         # Ruckig rejects a start beyond the velocity limit: clip (the MPC may move faster
         # than the task's collaborative speed during a hard correction)
-        inp.current_velocity = np.clip(qd, -self.v_max, self.v_max).tolist()
-        inp.current_acceleration = [0.0] * self.n
+        # (np.minimum / np.maximum: np.clip's numbers at a fraction of its call cost)
+        inp.current_velocity = np.minimum(np.maximum(qd, -self.v_max), self.v_max).tolist()
+        inp.current_acceleration = self._zeros
         inp.target_position = np.asarray(q_target, float).tolist()
-        inp.target_velocity = [0.0] * self.n
-        inp.target_acceleration = [0.0] * self.n
+        inp.target_velocity = self._zeros
+        inp.target_acceleration = self._zeros
         result = self.otg.calculate(inp, self.traj)
         if int(result) < 0 and result != Result.Working:
             raise SolverError(f"Ruckig failed ({result}) from q={list(q)} to {list(q_target)}")
@@ -65,7 +68,7 @@ class TrajectoryGenerator:
         q, qd = np.asarray(q, float).copy(), np.asarray(qd, float).copy()
         out = np.zeros((N, self.n))
         i = 0
-        while i < N and np.any(np.abs(qd) > self.v_max + 1e-9):
+        while i < N and (np.abs(qd) > self._v_tol).any():
             excess = np.maximum(np.abs(qd) - self.v_max, 0.0)
             out[i] = -np.sign(qd) * np.minimum(self.a_brake, excess / Ts)
             q += Ts * qd + 0.5 * Ts ** 2 * out[i]
@@ -76,7 +79,7 @@ class TrajectoryGenerator:
             v = np.array([traj.at_time(min(j * Ts, traj.duration))[1]
                           for j in range(N - i + 1)])
             v[0] = qd
-            out[i:] = np.clip(np.diff(v, axis=0) / Ts, -self.a_max, self.a_max)
+            out[i:] = np.minimum(np.maximum(np.diff(v, axis=0) / Ts, -self.a_max), self.a_max)
         return out
 
     def duration(self, q, qd, q_target) -> float:

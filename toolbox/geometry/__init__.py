@@ -12,7 +12,7 @@ from .compiled import (
     axis_distances_sx,
     fast_pairwise_capsule_distance,
 )
-from .swept import SweptCapsules, reach_bound, swept_capsules
+from .swept import SweptCapsules, reach_bound, row_norms, swept_capsules
 
 __all__ = [
     "CapsuleDistance",
@@ -25,5 +25,6 @@ __all__ = [
     "segment_closest_points",
     "SweptCapsules",
     "reach_bound",
+    "row_norms",
     "swept_capsules",
 ]

@@ -75,6 +75,14 @@ class SweptCapsules(NamedTuple):
     shifted: NDArray[np.bool_]
 
 
+def row_norms(v: FloatArray) -> FloatArray:
+    """Euclidean norms along the last axis of a real array (the units of ``v``):
+    ``np.linalg.norm(v, axis=-1)``, the same floating-point operations without that
+    function's dispatch, which costs several times the arithmetic on the control loop's
+    small arrays."""
+    return np.sqrt(np.add.reduce(v * v, axis=-1))
+
+
 def reach_bound(
     speed: ArrayLike, horizon: float, v_max: ArrayLike, a_max: ArrayLike
 ) -> tuple[FloatArray, FloatArray]:
@@ -160,13 +168,12 @@ def swept_capsules(
     v_max = np.asarray(v_max, dtype=float)
     a_max = np.asarray(a_max, dtype=float)
     for name, val in (("v_max", v_max), ("a_max", a_max)):
-        if not np.all(np.isfinite(val)) or np.any(val < 0.0):
+        if not (np.isfinite(val).all() and (val >= 0.0).all()):
             raise ModelError(f"{name} must be finite and >= 0, got {val!r}")
-    s0 = np.linalg.norm(v0, axis=-1)
-    s1 = np.linalg.norm(v1, axis=-1)
+    s0, s1 = row_norms(v0), row_norms(v1)
     # Rounding in a tracker or a finite difference may put a speed a hair above its bound.
-    slack = 1e-9 * (1.0 + v_max)
-    if np.any(s0 > v_max + slack) or np.any(s1 > v_max + slack):
+    limit = v_max + 1e-9 * (1.0 + v_max)
+    if (s0 > limit).any() or (s1 > limit).any():
         worst = float(np.max(np.maximum(s0, s1) - v_max))
         raise ModelError(
             f"a capsule end point moves faster than its speed bound (by {worst:.3g} m/s): "
