@@ -300,6 +300,12 @@ def test_not_binary_error(backend):
     bad = q.with_bounds(np.array([-10.0, 0.0]), np.array([10.0, 2.0]))
     with pytest.raises(NotBinaryError, match=r"\[0.0, 2.0\]"):
         solve(bad, backend)
+    for lo, hi in ((np.nan, 1.0), (0.0, np.nan), (-0.5, 1.0)):     # NaN fails every test
+        with pytest.raises(NotBinaryError):
+            solve(q.with_bounds(np.array([-10.0, lo]), np.array([10.0, hi])), backend)
+    # an empty box inside [0, 1] is infeasibility, not an error
+    assert not solve(q.with_bounds(np.array([-10.0, 1.0]), np.array([10.0, 0.0])),
+                     backend).ok
 
 
 def test_backend_modules_check_binaries_themselves():

@@ -136,6 +136,8 @@ class MIQP:
         """Raise :class:`NotBinaryError` unless every binary has bounds within [0, 1]
         (an empty interval, lower above upper, is infeasibility, not an error)."""
         lb, ub = self.lbx[self.binary], self.ubx[self.binary]
+        if lb.size == 0 or (lb.min() >= 0.0 and ub.max() <= 1.0):   # (NaN fails both)
+            return
         # (lb > ub inside [0, 1], e.g. [0, -1] after presolve, is an empty box: the
         # backends report it as infeasible)
         bad = np.flatnonzero(np.isnan(lb) | np.isnan(ub) | (lb <= ub) & ((lb < 0) | (ub > 1)))

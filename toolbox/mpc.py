@@ -386,7 +386,7 @@ class HybridMPC:
         V0 = sol.x[self.qp.v_index[0]]
         self._prev = np.array([V0[i] for i, _, use in self.stage.switching if use])
         modes = sol.x[self.qp.binary].reshape(self.horizon, -1)
-        self._warm = np.rint(np.vstack([modes[1:], modes[-1:]])).reshape(-1)
+        self._warm = np.rint(np.concatenate((modes[1:], modes[-1:]))).reshape(-1)
 
     def fresh(self) -> HybridMPC:
         """A controller over this one's built solving chain with nothing carried over

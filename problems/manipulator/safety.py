@@ -64,8 +64,7 @@ def safety_rows(geo: RobotGeometry, S0: np.ndarray, S1: np.ndarray, SR: np.ndarr
     n = geo.J0.shape[2]
     order = np.argsort(d, axis=None)
     order = order[d.reshape(-1)[order] < cfg.pair_cutoff][: cfg.max_pairs]
-    pairs = np.column_stack(np.unravel_index(order, d.shape)) if order.size else \
-        np.zeros((0, 2), int)
+    pairs = np.stack(divmod(order, d.shape[1]), axis=1)       # (row, column) of each pair
     E = np.zeros((cfg.max_pairs, n))
     H = np.full(cfg.max_pairs, PAD_H)
     Jp = point_jacobians(geo, dist)
