@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import ctypes
+import time
 from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 
 from ..mpc import per_stage
+from ..solution import Solution, Status
 from .errors import ExportError
 from .folder import load_built
 
@@ -51,6 +53,11 @@ class ExportedController:
         self._modes = np.zeros(max(self.nb, 1), dtype=np.intc)
         self._cost = np.zeros(1)
         self._w = np.zeros(meta["n"])
+        # the buffers' C pointers, formed once (each data_as costs microseconds a call)
+        self._ptrs = (self._x0.ctypes.data_as(_D), self._par.ctypes.data_as(_D),
+                      self._u.ctypes.data_as(_D), self._modes.ctypes.data_as(_I),
+                      self._cost.ctypes.data_as(_D))
+        self._w_ptr = self._w.ctypes.data_as(_D)
         self._prev: np.ndarray | None = None
         self.status = 0
 
@@ -59,10 +66,7 @@ class ExportedController:
         self._x0[:] = np.asarray(x0, float).reshape(-1)
         if self.n_params:
             self._par[:] = np.asarray(params_vector, float).reshape(-1)
-        self.status = self._step(self._x0.ctypes.data_as(_D), self._par.ctypes.data_as(_D),
-                                 self._u.ctypes.data_as(_D),
-                                 self._modes.ctypes.data_as(_I),
-                                 self._cost.ctypes.data_as(_D))
+        self.status = self._step(*self._ptrs)
         modes = self._modes[:self.nb].reshape(self.horizon, -1).copy()
         return self._u[:self.nu].copy(), modes, float(self._cost[0])
 
@@ -110,7 +114,7 @@ class ExportedController:
         """One receding-horizon step: ``(u0, modes, cost)``; remembers the switching."""
         out = self.raw_step(x0, self.params_vector(params))
         if self.status == 0:
-            self._solution(self._w.ctypes.data_as(_D))
+            self._solution(self._w_ptr)
             self._prev = self._w[self.meta["previous_index"]].copy()
         return out
 
@@ -156,10 +160,6 @@ class ExportedMPC:
 
     def step(self, x0, params: Mapping | None = None, **_ignored):
         """One step on the C library: ``(u0, Solution)`` (u0 NaN without a solution)."""
-        import time
-
-        from ..solution import Solution, Status
-
         pvec = self.mpc.parameter_vector(x0, params, self._prev)
         nx = self.lib.nx
         t0 = time.perf_counter()
@@ -171,8 +171,8 @@ class ExportedMPC:
             return np.full(u.size, np.nan), Solution(
                 status, solve_time_s=dt, backend="c-export",
                 message=f"C step returned {st}")
-        w = np.zeros(self.lib.meta["n"])
-        self.lib._solution(w.ctypes.data_as(_D))
+        self.lib._solution(self.lib._w_ptr)
+        w = self.lib._w.copy()
         sol = Solution(Status.OPTIMAL, cost=cost, x=w, modes=modes,
                        variables=self.mpc.trajectories(w, pvec), solve_time_s=dt,
                        nodes=self.lib.nodes(),
