@@ -23,6 +23,7 @@ from toolbox.kinematics import (
     frame_id,
     point_jacobian,
 )
+from toolbox.reductions.compiled import compiled_or_interpreted
 
 from .capsule_fit import LinkCapsule
 from .errors import robot_model_errors
@@ -260,13 +261,18 @@ def snapshot_points(robot: Robot) -> tuple[ca.SX, ca.SX, ca.SX]:
 
 
 class _SnapshotFunction:
-    """Buffered CasADi evaluation of capsule ends, their Jacobians and the end effector."""
+    """Buffered CasADi evaluation of capsule ends, their Jacobians and the end effector,
+    compiled where gcc is found (one build per robot, cached on disk; the virtual
+    machine's bits: :func:`toolbox.reductions.compiled.compiled_or_interpreted`), on
+    CasADi's virtual machine otherwise or with ``compiled=False``."""
 
-    def __init__(self, robot: Robot) -> None:
+    def __init__(self, robot: Robot, compiled: bool = True) -> None:
         caps = robot.capsules
         q, P, J = snapshot_points(robot)
         flat = ca.Function(f"{robot.name}_snapshot", [q], [ca.densify(ca.vertcat(ca.vec(P),
                                                                       ca.vec(J)))])
+        if compiled:
+            flat = compiled_or_interpreted(flat)
         self.nc, self.n = len(caps), robot.n
         self.radii = np.array([c.radius for c in caps])
         self._q = np.zeros(robot.n)

@@ -340,8 +340,8 @@ def test_the_generated_distance_fields_are_the_documented_formulas_bit_for_bit()
     is the formula of :class:`CapsuleDistance` evaluated in numpy from its distance,
     ``s``, ``t`` and ``normal``, to the last bit (the records of a closed loop do not
     depend on whether the machine has a compiler, nor changed when the fields moved into
-    the generated code).  Sabotage: the distance as ``axis distance - (ra + rb)``, fails
-    (seen)."""
+    the generated code).  Sabotages: the distance as ``axis distance - (ra + rb)``, and
+    FUNCTION_FLAGS with -ffast-math, fail (seen)."""
     from toolbox.geometry import PairwiseCapsuleDistance
 
     rng = np.random.default_rng(11)

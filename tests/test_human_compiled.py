@@ -39,6 +39,8 @@ def test_the_generated_velocities_are_the_numpy_models(body):
 
 
 def test_the_virtual_machine_gives_the_bits_of_the_generated_c():
+    """A verdict must not depend on whether the machine has a compiler.  Sabotage:
+    FUNCTION_FLAGS with -ffast-math, fails (seen)."""
     rng = np.random.default_rng(4)
     q, qdot = _coordinates(rng, 300)
     body = Anthropometry()

@@ -307,3 +307,23 @@ def test_visual_geometry_through_yourdfpy():
     panda = visual_geometry(load_robot("panda"))
     meshes = [s for s in panda if s.kind == "mesh"]
     assert meshes and all(s.mesh is not None and s.mesh.is_file() for s in meshes)
+
+
+@pytest.mark.parametrize("name", ["yumi_left", "panda"])
+def test_the_compiled_snapshot_gives_the_bits_of_the_virtual_machine(name):
+    """The control loop's snapshot (capsule ends, their Jacobians, the end effector) is
+    compiled where gcc is found; a record must not depend on that, so every field equals
+    the virtual machine's to the last bit.  Sabotage: FUNCTION_FLAGS with -ffast-math,
+    fails (seen)."""
+    import dataclasses
+
+    from robots.robot import _SnapshotFunction
+
+    robot = load_robot(name)
+    compiled, interpreted = _SnapshotFunction(robot), _SnapshotFunction(robot, compiled=False)
+    rng = np.random.default_rng(2)
+    for _ in range(50):
+        q = rng.uniform(robot.q_lower, robot.q_upper)
+        a, b = compiled(q), interpreted(q)
+        for f in dataclasses.fields(a):
+            np.testing.assert_array_equal(getattr(a, f.name), getattr(b, f.name))

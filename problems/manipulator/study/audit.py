@@ -32,7 +32,7 @@ import casadi as ca
 import numpy as np
 
 from robots.robot import snapshot_points
-from toolbox.geometry import axis_distances_sx, fast_pairwise_capsule_distance
+from toolbox.geometry import axis_distances_sx, fast_pairwise_capsule_distance, row_norms
 from toolbox.reductions.compiled import compiled_or_interpreted
 
 __all__ = ["SUBSTEPS", "REST_SPEED_MPS", "BODY_REGION_MASS_KG", "DEFAULT_MOVING_MASS_KG",
@@ -175,7 +175,7 @@ def true_distance_reference(robot, q0, qd0, u, human_at, t: float, Ts: float) ->
 def robot_speed(robot, q, qd) -> float:
     """Largest speed of a capsule end point, m/s (the v_r of the ISO audit)."""
     g = robot.snapshot(q)
-    return float(np.max(np.linalg.norm(np.concatenate([g.J0, g.J1]) @ qd, axis=-1)))
+    return float(row_norms(np.concatenate([g.J0, g.J1]) @ qd).max())
 
 
 def body_region_mass(capsule: str) -> float:
