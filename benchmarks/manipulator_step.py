@@ -6,6 +6,7 @@ presolve, backend ``cbnb``) against main's path (Python data and presolve, backe
                                           [--scenario paper] [--robot yumi_left]
                                           [--compiled true|presolve]
                                           [--compile-up-to 10] [--backends]
+                                          [--c-export DIR]
 
 For every horizon N, both paths run the same closed loop (the hybrid controller on the
 scenario), and print, main / fast / fast:main ratio:
@@ -20,7 +21,12 @@ scenario), and print, main / fast / fast:main ratio:
   relative).
 
 The machine's load (``uptime``) is printed before and after.  ``--backends`` adds the
-older table: every installed backend on the recorded N = 5 steps.
+older table: every installed backend on the recorded N = 5 steps.  ``--c-export DIR``
+adds the controller on its exported C libraries
+(:class:`problems.manipulator.exported.CHybridController`: the MIQP and recovery steps,
+safety rows, q_ev and fallbacks in C; Ruckig and the swept volumes in Python), exported
+into DIR first when DIR holds no current export (about a minute), at the paper's N = 5:
+its whole step and its MIQP step in the loop, against the fast path's of the same run.
 """
 
 from __future__ import annotations
@@ -182,6 +188,42 @@ def horizon_report(robot, scenario, N: int, compiled, t_max: float) -> None:
     print(f"  optimal costs agree: {agree(cc, cd)}/{len(cd)}")
 
 
+def c_controller_report(robot, scenario, t_max: float, out: Path) -> None:
+    """The controller on its exported C libraries against the fast path, N = 5."""
+    from problems.manipulator.exported import CHybridController
+    from problems.manipulator.study.export import export_manipulator
+
+    t0 = time.perf_counter()
+    export_manipulator(out, robot, ControllerConfig(), scenario=scenario)
+    t_export = time.perf_counter() - t0
+    fm, fast, _ = closed_loop(robot, scenario, 5, "cbnb", True, t_max)
+    timed = {}
+
+    class CTimed(CHybridController):
+        def __init__(self, robot, cfg=None, **kw):
+            super().__init__(robot, cfg, **kw)
+            timed["mpc"] = mpc_ms = []
+            inner = self.mpc.step
+
+            def step(x0, params=None, **kw):
+                t = time.perf_counter()
+                out_ = inner(x0, params, **kw)
+                mpc_ms.append((time.perf_counter() - t) * 1e3)
+                return out_
+
+            self.mpc.step = step
+
+    cm, log = run(robot, scenario, CTimed, ControllerConfig(), t_max=t_max,
+                  controller_options={"export_dir": out})
+    print(f"\nN = 5 on the exported C libraries ({out}, export {t_export:.0f} s): "
+          f"{cm['steps']} steps, task {_task(cm)} / fast path {_task(fm)}")
+    print(f"  {'':34s} {'':6s} {'fast':>9s} {'C':>9s}   C:fast")
+    for label, (a, b) in {"whole step": (fm["step_ms"], list(log.step_ms)),
+                          "MIQP step in the loop": (fast.mpc_ms, timed["mpc"])}.items():
+        for key in ("median", "p99", "max"):
+            print(row(label if key == "median" else "", a, b, key))
+
+
 def backends_table(robot, scenario, t_max: float) -> None:
     """Every installed backend on the recorded N = 5 steps (the older table)."""
     cfg = ControllerConfig()
@@ -224,6 +266,9 @@ def main() -> None:
                          "on the loaded 2-core machine, once per machine)")
     ap.add_argument("--backends", action="store_true",
                     help="also every installed backend on the recorded N = 5 steps")
+    ap.add_argument("--c-export", type=Path, metavar="DIR",
+                    help="also the controller on its exported C libraries (exported "
+                         "into DIR when needed)")
     args = ap.parse_args()
     logging.disable(logging.WARNING)
     robot, scenario = load_robot(args.robot), load_scenario(args.scenario)
@@ -236,6 +281,8 @@ def main() -> None:
                        else "presolve", args.t_max)
     if args.backends:
         backends_table(robot, scenario, args.t_max)
+    if args.c_export is not None:
+        c_controller_report(robot, scenario, args.t_max, args.c_export)
     print("\nload after:", uptime())
 
 
