@@ -16,6 +16,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from ..reductions.compiled import compiled_or_interpreted
 from .capsules import CapsuleDistance
 
 _EPS = 1e-14
@@ -83,8 +84,6 @@ class PairwiseCapsuleDistance:
     """
 
     def __init__(self, na: int, nb: int, compiled: bool = True) -> None:
-        from ..reductions.compiled import compiled_or_interpreted
-
         self.na, self.nb = int(na), int(nb)
         A = ca.SX.sym("A", 6, self.na)      # columns: a0 (3), a1 (3)
         B = ca.SX.sym("B", 6, self.nb)
