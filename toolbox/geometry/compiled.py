@@ -3,11 +3,11 @@
 The same quantities as :func:`toolbox.geometry.pairwise_capsule_distance`, for fixed
 numbers of capsules on each side, computed by Ericson's clamped closest-point algorithm
 (Real-Time Collision Detection, 5.1.9) written in SX with ``if_else``, every field of
-:class:`CapsuleDistance` in one generated function, compiled where gcc is found (one
-build of a few seconds per pair of sizes, cached on disk) and evaluated through a
-preallocated buffer: about 18 us a call for YuMi's 4 x 9 pairs (the virtual machine
-with the closest points formed in numpy took 65 us), instead of a fraction of a
-millisecond for the general vectorised numpy version.  The numpy version stays the
+:class:`CapsuleDistance` from one generated function of a pair mapped over the pairs,
+compiled where gcc is found (about a second per pair of sizes, cached on disk) and
+evaluated through a preallocated buffer: under 20 us a call for YuMi's 4 x 9 pairs (the
+virtual machine with the closest points formed in numpy took 65 us), instead of a
+fraction of a millisecond for the general vectorised numpy version.  The numpy version stays the
 reference (tests compare both, parallel and crossing segments included).
 """
 
@@ -70,10 +70,12 @@ _FIELDS = (("distance", 1), ("p_a", 3), ("p_b", 3), ("normal", 3), ("axis_a", 3)
 class PairwiseCapsuleDistance:
     """Callable ``(A0, A1, RA, B0, B1, RB) -> CapsuleDistance`` with fields (na, nb, ...).
 
-    Every field is computed in one call of a generated function, compiled where gcc is
-    found (:func:`toolbox.reductions.compiled.compiled_or_interpreted`: the same bits as
-    CasADi's virtual machine, which runs it otherwise), written into one buffer that each
-    call copies once: the fields are contiguous arrays of their own.
+    Every field of every pair in one call: a generated function of one pair, mapped over
+    the ``nb`` capsules of B and then the ``na`` of A (loops in the generated code, so a
+    build takes about a second whatever the sizes), compiled where gcc is found
+    (:func:`toolbox.reductions.compiled.compiled_or_interpreted`: the same bits as
+    CasADi's virtual machine, which runs it otherwise); its outputs are written into one
+    buffer that each call copies once, so the fields are contiguous arrays of their own.
 
     Parameters
     ----------
@@ -85,29 +87,15 @@ class PairwiseCapsuleDistance:
 
     def __init__(self, na: int, nb: int, compiled: bool = True) -> None:
         self.na, self.nb = int(na), int(nb)
-        A = ca.SX.sym("A", 6, self.na)      # columns: a0 (3), a1 (3)
-        B = ca.SX.sym("B", 6, self.nb)
-        RA, RB = ca.SX.sym("RA", self.na), ca.SX.sym("RB", self.nb)
-        cols: dict[str, list] = {name: [] for name, _ in _FIELDS}
-        for i in range(self.na):
-            a0, a1 = A[:3, i], A[3:, i]
-            for j in range(self.nb):
-                b0, b1 = B[:3, j], B[3:, j]
-                dist, s, t, n = segment_distance_sx(a0, a1, b0, b1)
-                # the closest axis points as segment_distance_sx forms them
-                axis_a, axis_b = a0 + s * (a1 - a0), b0 + t * (b1 - b0)
-                for name, value in (("distance", (dist - RA[i]) - RB[j]),
-                                    ("p_a", axis_a + RA[i] * n), ("p_b", axis_b - RB[j] * n),
-                                    ("normal", n), ("axis_a", axis_a), ("axis_b", axis_b),
-                                    ("s", s), ("t", t)):
-                    cols[name].append(value)
-        outs = [ca.horzcat(*cols[name]) for name, _ in _FIELDS]   # (size, na nb) each
-        fun = ca.Function("pairwise_capsule_distance", [A, B, RA, RB], outs)
-        self._fun = compiled_or_interpreted(fun) if compiled else fun
         pairs = self.na * self.nb
-        self._A = np.zeros((self.na, 6))                # column-major (6, na)
-        self._B = np.zeros((self.nb, 6))
-        self._RA, self._RB = np.zeros(self.na), np.zeros(self.nb)
+        n_out = len(_FIELDS)
+        # every capsule of B against one of A (a not mapped), then every capsule of A (B
+        # not mapped): outputs (size, na nb), pair (i, j) in column i nb + j
+        row = _pair_function().map(self.nb, [True, False], [False] * n_out)
+        fun = row.map(self.na, [False, True], [False] * n_out)
+        self._fun = compiled_or_interpreted(fun) if compiled else fun
+        self._a = np.zeros((self.na, 7))                # column-major (7, na): a0 a1 ra
+        self._b = np.zeros((self.nb, 7))                # (7, nb): b0 b1 rb
         self._flat = np.zeros(pairs * sum(size for _, size in _FIELDS))
         self._views, offset = [], 0
         for _, size in _FIELDS:
@@ -115,8 +103,8 @@ class PairwiseCapsuleDistance:
                                 (self.na, self.nb) + ((size,) if size > 1 else ())))
             offset += pairs * size
         self._buf, self._trigger = self._fun.buffer()
-        for k, arr in enumerate((self._A, self._B, self._RA, self._RB)):
-            self._buf.set_arg(k, memoryview(arr.reshape(-1)))
+        self._buf.set_arg(0, memoryview(self._a.reshape(-1)))
+        self._buf.set_arg(1, memoryview(self._b.reshape(-1)))
         for k, (start, size, _) in enumerate(self._views):
             self._buf.set_res(k, memoryview(self._flat[start:start + size]))
 
@@ -124,13 +112,26 @@ class PairwiseCapsuleDistance:
         """Distances and closest points of every pair (capsule i of A, capsule j of B):
         axis end points ``A0, A1`` (na, 3), ``B0, B1`` (nb, 3) and radii ``RA`` (na,),
         ``RB`` (nb,), m."""
-        self._A[:, :3], self._A[:, 3:] = A0, A1
-        self._B[:, :3], self._B[:, 3:] = B0, B1
-        self._RA[:], self._RB[:] = RA, RB
+        a, b = self._a, self._b
+        a[:, :3], a[:, 3:6], a[:, 6] = A0, A1, RA
+        b[:, :3], b[:, 3:6], b[:, 6] = B0, B1, RB
         self._trigger()
         flat = self._flat.copy()
         return CapsuleDistance(*(flat[start:start + size].reshape(shape)
                                  for start, size, shape in self._views))
+
+
+def _pair_function() -> ca.Function:
+    """``(a, b) -> the fields of _FIELDS`` for one pair of capsules: ``a = (a0, a1, ra)``,
+    ``b = (b0, b1, rb)`` (7-vectors: axis end points and radius, m)."""
+    a, b = ca.SX.sym("a", 7), ca.SX.sym("b", 7)
+    a0, a1, ra, b0, b1, rb = a[:3], a[3:6], a[6], b[:3], b[3:6], b[6]
+    dist, s, t, n = segment_distance_sx(a0, a1, b0, b1)
+    # the closest axis points as segment_distance_sx forms them
+    axis_a, axis_b = a0 + s * (a1 - a0), b0 + t * (b1 - b0)
+    fields = {"distance": (dist - ra) - rb, "p_a": axis_a + ra * n, "p_b": axis_b - rb * n,
+              "normal": n, "axis_a": axis_a, "axis_b": axis_b, "s": s, "t": t}
+    return ca.Function("capsule_pair_distance", [a, b], [fields[name] for name, _ in _FIELDS])
 
 
 def segment_distance_sx(a0, a1, b0, b1):
