@@ -7,8 +7,8 @@ numbers of capsules on each side, computed by Ericson's clamped closest-point al
 compiled where gcc is found (about a second per pair of sizes, cached on disk) and
 evaluated through a preallocated buffer: under 20 us a call for YuMi's 4 x 9 pairs (the
 virtual machine with the closest points formed in numpy took 65 us), instead of a
-fraction of a millisecond for the general vectorised numpy version.  The numpy version stays the
-reference (tests compare both, parallel and crossing segments included).
+fraction of a millisecond for the general vectorised numpy version.  The numpy version
+stays the reference (tests compare both, parallel and crossing segments included).
 """
 
 from __future__ import annotations

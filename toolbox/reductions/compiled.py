@@ -97,7 +97,9 @@ def compiled_or_interpreted(fn: ca.Function) -> ca.Function:
     For evaluators whose numbers must not depend on the path: the generated C performs
     the virtual machine's floating-point operations in its order (no contraction into
     fused multiply-adds, ``-ffp-contract=off``), so both give the same bits (checked for
-    the audit in tests/test_fast_audit.py)."""
+    the audit in tests/test_fast_audit.py, the capsule distances in
+    tests/test_geometry.py, the robot snapshot in tests/test_robots.py and the human
+    velocities in tests/test_human_compiled.py)."""
     from ..backends.native import compiler
 
     if compiler() is None:
