@@ -15,6 +15,7 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 
+from toolbox.buffers import bind_buffers
 from toolbox.errors import DimensionError
 from toolbox.kinematics import (
     JointSelection,
@@ -278,9 +279,7 @@ class _SnapshotFunction:
         self._q = np.zeros(robot.n)
         self._out = np.zeros(int(flat.numel_out(0)))
         self._fun = flat  # keep the function alive with its buffer
-        self._buf, self._trigger = flat.buffer()
-        self._buf.set_arg(0, memoryview(self._q))
-        self._buf.set_res(0, memoryview(self._out))
+        self._buf, self._trigger = bind_buffers(flat, (self._q,), (self._out,))
 
     def __call__(self, q_act: np.ndarray) -> KinematicSnapshot:
         self._q[:] = q_act

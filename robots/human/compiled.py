@@ -23,6 +23,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
+from toolbox.buffers import bind_buffers
 from toolbox.reductions.compiled import compiled_or_interpreted
 
 from .model import CAPSULE_NAMES, COORDINATES, Anthropometry
@@ -110,10 +111,7 @@ class CapsuleVelocities:
         self._out = np.zeros((BLOCK, 2 * _N_C * 3))
         self._fun = fun
         self._lock = threading.Lock()
-        self._buf, self._trigger = fun.buffer()
-        self._buf.set_arg(0, memoryview(self._q.reshape(-1)))
-        self._buf.set_arg(1, memoryview(self._qdot.reshape(-1)))
-        self._buf.set_res(0, memoryview(self._out.reshape(-1)))
+        self._buf, self._trigger = bind_buffers(fun, (self._q, self._qdot), (self._out,))
 
     def __call__(self, q: NDArray, qdot: NDArray) -> tuple[NDArray, NDArray]:
         """Velocities ``V0, V1`` (k, 9, 3) (m/s, scene frame) of the axis start and end

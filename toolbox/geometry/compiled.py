@@ -16,6 +16,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from ..buffers import bind_buffers
 from ..reductions.compiled import compiled_or_interpreted
 from .capsules import CapsuleDistance
 
@@ -102,11 +103,9 @@ class PairwiseCapsuleDistance:
             self._views.append((offset, pairs * size,
                                 (self.na, self.nb) + ((size,) if size > 1 else ())))
             offset += pairs * size
-        self._buf, self._trigger = self._fun.buffer()
-        self._buf.set_arg(0, memoryview(self._a.reshape(-1)))
-        self._buf.set_arg(1, memoryview(self._b.reshape(-1)))
-        for k, (start, size, _) in enumerate(self._views):
-            self._buf.set_res(k, memoryview(self._flat[start:start + size]))
+        self._buf, self._trigger = bind_buffers(
+            self._fun, (self._a, self._b),
+            [self._flat[start:start + size] for start, size, _ in self._views])
 
     def __call__(self, A0, A1, RA, B0, B1, RB) -> CapsuleDistance:
         """Distances and closest points of every pair (capsule i of A, capsule j of B):

@@ -10,6 +10,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from ..buffers import bind_buffers
 from ..errors import DimensionError, NonlinearError
 from ..miqp import MIQP
 from .chain import Reduction
@@ -58,9 +59,7 @@ class ParametricMIQP:
         (e.g. its compiled C, ``casadi.external``)."""
         if fn.size_in(0) != self._flat.size_in(0) or fn.nnz_out(0) != self._out.size:
             raise DimensionError(f"use_function: {fn} does not match {self._flat}")
-        self._buf, self._trigger = fn.buffer()
-        self._buf.set_arg(0, memoryview(self._pbuf))
-        self._buf.set_res(0, memoryview(self._out))
+        self._buf, self._trigger = bind_buffers(fn, (self._pbuf,), (self._out,))
         self._evaluator = fn                    # keeps the external library loaded
 
     @property

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from ..buffers import bind_buffers
 from ..errors import ModelError
 from .chain import MIQPPoint, Reduction
 from .stage import StageModel
@@ -318,10 +319,7 @@ def _buffered_states(qp: ParametricQP):
         fun = fun.expand()
     ws, ps = ca.SX.sym("w", qp.w.numel()), ca.SX.sym("p", qp.p.numel())
     flat = ca.Function("state_trajectory", [ws, ps], [ca.densify(ca.vec(fun(ws, ps)))])
-    buf, trigger = flat.buffer()
     bw, bp = np.zeros(ws.numel()), np.zeros(ps.numel())
     out = np.zeros(flat.numel_out(0))
-    buf.set_arg(0, memoryview(bw))
-    buf.set_arg(1, memoryview(bp))
-    buf.set_res(0, memoryview(out))
+    buf, trigger = bind_buffers(flat, (bw, bp), (out,))
     return flat, buf, trigger, bw, bp, out

@@ -32,6 +32,7 @@ import casadi as ca
 import numpy as np
 
 from robots.robot import snapshot_points
+from toolbox.buffers import bind_buffers
 from toolbox.geometry import axis_distances_sx, fast_pairwise_capsule_distance, row_norms
 from toolbox.reductions.compiled import compiled_or_interpreted
 
@@ -128,10 +129,7 @@ class _InstantsAudit:
         self._B = np.zeros((k, n_human, 6))                    # (6, nh k)
         self._out = np.zeros((k, nc, n_human))                 # (nc nh, k)
         self._fun = fun
-        self._buf, self._trigger = fun.buffer()
-        self._buf.set_arg(0, memoryview(self._Q.reshape(-1)))
-        self._buf.set_arg(1, memoryview(self._B.reshape(-1)))
-        self._buf.set_res(0, memoryview(self._out.reshape(-1)))
+        self._buf, self._trigger = bind_buffers(fun, (self._Q, self._B), (self._out,))
 
     def __call__(self, Q: np.ndarray, P0: np.ndarray, P1: np.ndarray) -> np.ndarray:
         """Axis distances (k, nc, nh), m, for joint positions Q (k, n) and the human's
