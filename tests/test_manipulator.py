@@ -243,3 +243,25 @@ def test_one_step_avoidance_equals_an_independent_numpy_qp(yumi):
         active["v_max"] += bool(np.any(np.abs(qd + cfg.Ts * u) >= yumi.v_max - 1e-9))
         active["q_limits"] += bool(np.any(q + step >= yumi.q_upper - 1e-9))
     assert min(active.values()) > 0, active
+
+
+def test_dodge_pinv_is_numpys_pinv_bit_for_bit():
+    """safety_field.pinv (NumPy's SVD kernel without its wrappers) gives
+    ``np.linalg.pinv``'s bits, on full-rank, rank-deficient (the cut-off) and strided
+    matrices, and NumPy's error on a NaN."""
+    from problems.manipulator.safety_field import pinv
+
+    rng = np.random.default_rng(3)
+    for trial in range(400):
+        m, n = int(rng.integers(1, 5)), int(rng.integers(1, 9))
+        a = rng.standard_normal((m, n)) * 10.0 ** rng.integers(-3, 3)
+        if trial % 3 == 0 and m > 1:             # a row nearly (or exactly) a multiple
+            a[-1] = 1.7 * a[0] + (1e-7 * rng.standard_normal(n) if trial % 2 else 0.0)
+        if trial % 5 == 0 and n > 2:
+            a = a[:, ::2]                          # a strided view
+        for rcond in (1e-4, 1e-15):
+            assert np.array_equal(pinv(a, rcond), np.linalg.pinv(a, rcond=rcond))
+    bad = np.ones((3, 7))
+    bad[1, 2] = np.nan
+    with pytest.raises(np.linalg.LinAlgError):
+        pinv(bad, 1e-4)

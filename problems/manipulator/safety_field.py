@@ -18,12 +18,37 @@ pulls towards the target.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numpy.linalg import _umath_linalg
 
 from toolbox.geometry import row_norms
 
 from .config import ControllerConfig
 from .safety import RobotGeometry, SafetyRows
+
+#: NumPy's thin-SVD kernel (NumPy >= 2; None before, where :func:`pinv` is NumPy's own)
+_SVD_THIN = getattr(_umath_linalg, "svd_s", None)
+
+
+def pinv(a: np.ndarray, rcond: float) -> np.ndarray:
+    """``np.linalg.pinv(a, rcond=rcond)`` of a float64 matrix, the same floating-point
+    operations (the same LAPACK kernel, cut-off and products) without that function's
+    wrappers, which cost as much as its arithmetic on a 3 x 7 Jacobian.  A matrix whose
+    entries or singular values do not sum to a finite number (a NaN, an infinity, an SVD
+    that did not converge), or any other array, goes to ``np.linalg.pinv``: its answer or its
+    ``LinAlgError``."""
+    if (_SVD_THIN is None or a.ndim != 2 or a.size == 0 or a.dtype != np.float64
+            or not math.isfinite(np.add.reduce(a, axis=None))):
+        return np.linalg.pinv(a, rcond=rcond)
+    u, s, vt = _SVD_THIN(a, signature="d->ddd")
+    if not math.isfinite(np.add.reduce(s)):
+        return np.linalg.pinv(a, rcond=rcond)
+    large = s > rcond * np.maximum.reduce(s)
+    s = np.divide(1.0, s, where=large, out=s)
+    s[~large] = 0.0
+    return np.matmul(vt.T, np.multiply(s[:, None], u.T))
 
 
 def safety_field_torque(geo: RobotGeometry, rows: SafetyRows, qd: np.ndarray,
@@ -50,10 +75,10 @@ def dodge_configuration(q: np.ndarray, qd: np.ndarray, x: np.ndarray, x_target: 
                         cfg: ControllerConfig) -> np.ndarray:
     """q_ev of eq. 4 (rad)."""
     step = np.asarray(x_target, float) - np.asarray(x, float)
-    norm = np.linalg.norm(step)
+    norm = math.sqrt(step.dot(step))                     # np.linalg.norm's operations
     if norm > cfg.task_step:
         step *= cfg.task_step / norm
-    Jp = np.linalg.pinv(J_ee, rcond=1e-4)
+    Jp = pinv(J_ee, 1e-4)
     q_csf = cfg.csf_gain * safety_field_torque(geo, rows, qd, cfg)
     if cfg.csf_null_space:
         q_csf = q_csf - Jp @ (J_ee @ q_csf)
