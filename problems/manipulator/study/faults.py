@@ -55,7 +55,7 @@ from dataclasses import asdict, dataclass, replace
 import numpy as np
 
 from toolbox.errors import ModelError
-from toolbox.geometry.swept import reach_bound
+from toolbox.geometry.swept import reach_bound, row_norms
 from toolbox.solution import Solution, Status
 
 from ..controllers import Command
@@ -173,8 +173,7 @@ def hold(last, elapsed: float, horizon: float):
     horizon : float
         The controller's swept-volume horizon, s.
     """
-    s0 = np.linalg.norm(last.V0, axis=-1)
-    s1 = np.linalg.norm(last.V1, axis=-1)
+    s0, s1 = row_norms(last.V0), row_norms(last.V1)
     r0, _ = reach_bound(s0, elapsed, last.v_max, last.a_max)
     r1, _ = reach_bound(s1, elapsed, last.v_max, last.a_max)
     grow = np.maximum(r0, r1) + last.a_max * elapsed * horizon
@@ -184,8 +183,9 @@ def hold(last, elapsed: float, horizon: float):
 def _valid(human) -> bool:
     if human is None:
         return False
-    return all(np.all(np.isfinite(getattr(human, k))) for k in ("P0", "P1", "V0", "V1",
-                                                                 "radii"))
+    values = np.concatenate([np.ravel(getattr(human, k)) for k in ("P0", "P1", "V0", "V1",
+                                                                   "radii")])
+    return bool(np.isfinite(values).all())
 
 
 class FaultGuard:
@@ -281,10 +281,10 @@ class FaultGuard:
         if _valid(measured):
             if self._last is not None:
                 dt = t - self._last_t
-                moved = np.maximum(np.linalg.norm(measured.P0 - self._last.P0, axis=-1),
-                                   np.linalg.norm(measured.P1 - self._last.P1, axis=-1))
+                moved = np.maximum(row_norms(measured.P0 - self._last.P0),
+                                   row_norms(measured.P1 - self._last.P1))
                 allowed = measured.v_max * dt + 0.5 * measured.a_max * dt * dt + 0.01
-                if np.any(moved > allowed):
+                if (moved > allowed).any():
                     self.step_faults.append("human_jump")
                     log.warning("t=%.2f s: human measurement jumped %.2f m in %.2f s",
                                 t, float(np.max(moved)), dt)
@@ -304,8 +304,8 @@ class FaultGuard:
         seen = self._filter(t, self._measure(t, human))
         if seen is None:
             return self.fallback(q, qd, target, {"status": "stale"})
-        speed = np.maximum(np.linalg.norm(seen.V0, axis=-1), np.linalg.norm(seen.V1, axis=-1))
-        ratio = float(np.max(speed / seen.v_max))
+        speed = np.maximum(row_norms(seen.V0), row_norms(seen.V1))
+        ratio = float((speed / seen.v_max).max())
         self.max_speed_ratio = max(self.max_speed_ratio, ratio)
         if ratio > 1.0 + 1e-6:      # the controllers then enlarge their volumes (human_bounds)
             self.step_faults.append("human_too_fast")
