@@ -105,7 +105,9 @@ def true_distance(robot, q0, qd0, u, human_at, t: float, Ts: float, human0=None)
     P0, P1 = batch.P0.copy(), batch.P1.copy()
     if human0 is not None:
         P0[0], P1[0] = human0.P0, human0.P1
-    Q = np.stack([_state_at(q0, qd0, u, float(tau))[0] for tau in taus])
+    # _state_at's operations at every instant at once: its scalar 0.5 tau^2 per instant
+    half_sq = np.array([0.5 * float(tau) ** 2 for tau in taus])
+    Q = q0 + taus[:, None] * qd0 + half_sq[:, None] * u
     audit = _instants_function(robot, P0.shape[1])
     axis = audit(Q, P0, P1)
     return float((axis - audit.radii[None, :, None] - batch.radii[None, None, :]).min())
