@@ -39,6 +39,7 @@ class TrajectoryGenerator:
         self.inp.max_acceleration = self.a_max.tolist()
         self.inp.max_jerk = self.j_max.tolist()
         self._v_tol = self.v_max + 1e-9
+        self._a_min = -self.a_max
         self._zeros = [0.0] * self.n
 
     def plan(self, q, qd, q_target) -> Trajectory:
@@ -76,10 +77,11 @@ class TrajectoryGenerator:
             i += 1
         if i < N:
             traj = self.plan(q, qd, q_target)
-            v = np.array([traj.at_time(min(j * Ts, traj.duration))[1]
-                          for j in range(N - i + 1)])
+            at_time, end = traj.at_time, traj.duration
+            v = np.array([at_time(min(j * Ts, end))[1] for j in range(N - i + 1)])
             v[0] = qd
-            out[i:] = np.minimum(np.maximum(np.diff(v, axis=0) / Ts, -self.a_max), self.a_max)
+            # (v[1:] - v[:-1]: np.diff's operation; -a_max held: the same bits, fewer calls)
+            out[i:] = np.minimum(np.maximum((v[1:] - v[:-1]) / Ts, self._a_min), self.a_max)
         return out
 
     def duration(self, q, qd, q_target) -> float:
