@@ -376,3 +376,46 @@ def test_row_norms_are_numpys_norms_to_the_last_bit():
     for shape in ((9, 3), (4, 9, 3), (200, 7), (3,), (0, 3)):
         v = rng.normal(size=shape) * 10.0 ** rng.integers(-8, 8, size=shape)
         np.testing.assert_array_equal(row_norms(v), np.linalg.norm(v, axis=-1))
+
+
+def _bounded_velocities(rng, nb, v_max):
+    """Random end-point velocities below ``v_max`` (some at rest)."""
+    v = rng.normal(size=(2, nb, 3)) * rng.uniform(0.0, 1.0, size=(2, nb, 1))
+    return v * (0.99 * np.min(v_max) / max(np.linalg.norm(v, axis=-1).max(), 1e-9))
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_generated_swept_capsules_are_the_numpy_version_bit_for_bit(compiled):
+    """CompiledSweptCapsules (the control loop's swept volumes) gives every field of
+    swept_capsules to the last bit, shifted and fixed axes both, per-capsule and
+    scalar bounds, at rest and moving, compiled and on the virtual machine; and the same
+    errors.  Sabotages: the speed summed as v0 + (v1 + v2), and the drift as
+    0.5 a (T T), fail (seen)."""
+    from toolbox.geometry import CompiledSweptCapsules
+
+    rng = np.random.default_rng(17)
+    for nb in (1, 9):
+        fun = CompiledSweptCapsules(nb, compiled=compiled)
+        seen = set()
+        for trial in range(60):
+            p0, p1 = rng.normal(size=(2, nb, 3))
+            v_max = rng.uniform(1.0, 2.5, nb) if trial % 2 else 1.6
+            a_max = rng.uniform(0.0, 8.0, nb) if trial % 3 else 5.0
+            v0, v1 = _bounded_velocities(rng, nb, v_max) * (trial % 5 != 0)
+            radius, horizon = rng.uniform(0.02, 0.2, nb), float(rng.uniform(0.0, 1.5))
+            for allow in (True, False):
+                ref = swept_capsules(p0, p1, v0, v1, radius, horizon, v_max, a_max,
+                                     allow_shift=allow)
+                got = fun(p0, p1, v0, v1, radius, horizon, v_max, a_max, allow_shift=allow)
+                seen.update(ref.shifted.tolist())
+                for a, b in zip(got, ref, strict=True):
+                    assert a.shape == b.shape and a.dtype == b.dtype
+                    np.testing.assert_array_equal(a, b)
+        assert seen == {True, False}
+    z = np.zeros((1, 3))
+    for args, match in (((z, z, z, z, [0.1], -0.1, 1.6, 5.0), "horizon"),
+                        ((z, z, np.array([[2.0, 0, 0]]), z, [0.1], 0.25, 1.6, 5.0),
+                         "faster than its speed bound"),
+                        ((z, z, z, z, [0.1], 0.25, 1.6, -1.0), "a_max")):
+        with pytest.raises(ModelError, match=match):
+            CompiledSweptCapsules(1, compiled=compiled)(*args)

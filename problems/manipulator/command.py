@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from toolbox.geometry import row_norms, swept_capsules
+from toolbox.geometry import fast_swept_capsules, row_norms
 
 from .config import ControllerConfig
 from .trajectory import TrajectoryGenerator, braking
@@ -49,10 +49,12 @@ def human_bounds(human) -> tuple[np.ndarray, bool]:
 
 
 def swept_volumes(human, horizon: float, allow_shift: bool = True):
-    """Swept capsules of the human over ``horizon`` s (see :func:`human_bounds`)."""
+    """Swept capsules of the human over ``horizon`` s (see :func:`human_bounds`), through
+    the generated function of :mod:`toolbox.geometry.compiled_swept` (the bits of
+    :func:`toolbox.geometry.swept_capsules`)."""
     v_max, too_fast = human_bounds(human)
-    return swept_capsules(human.P0, human.P1, human.V0, human.V1, human.radii, horizon,
-                          v_max, human.a_max, allow_shift=allow_shift), too_fast
+    return fast_swept_capsules(human.P0, human.P1, human.V0, human.V1, human.radii, horizon,
+                               v_max, human.a_max, allow_shift=allow_shift), too_fast
 
 
 class Controller:

@@ -12,6 +12,7 @@ from .compiled import (
     axis_distances_sx,
     fast_pairwise_capsule_distance,
 )
+from .compiled_swept import CompiledSweptCapsules, fast_swept_capsules
 from .swept import SweptCapsules, reach_bound, row_norms, swept_capsules
 
 __all__ = [
@@ -21,6 +22,8 @@ __all__ = [
     "PairwiseCapsuleDistance",
     "axis_distances_sx",
     "fast_pairwise_capsule_distance",
+    "CompiledSweptCapsules",
+    "fast_swept_capsules",
     "point_segment_distance",
     "segment_closest_points",
     "SweptCapsules",

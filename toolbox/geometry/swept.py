@@ -116,6 +116,34 @@ def reach_bound(
     return delta_fix, delta_mid
 
 
+def check_horizon_and_bounds(horizon: float, v_max: ArrayLike,
+                             a_max: ArrayLike) -> tuple[float, FloatArray, FloatArray]:
+    """``(T, v_max, a_max)`` as float and float arrays, or a ModelError naming the horizon
+    (s) or the bound (m/s, m/s^2) that is negative or not finite."""
+    T = float(horizon)
+    if not np.isfinite(T) or T < 0.0:
+        raise ModelError(f"horizon must be a finite time >= 0 s, got {horizon!r}")
+    v_max = np.asarray(v_max, dtype=float)
+    a_max = np.asarray(a_max, dtype=float)
+    for name, val in (("v_max", v_max), ("a_max", a_max)):
+        if not (np.isfinite(val).all() and (val >= 0.0).all()):
+            raise ModelError(f"{name} must be finite and >= 0, got {val!r}")
+    return T, v_max, a_max
+
+
+def check_speeds(s0: FloatArray, s1: FloatArray, v_max: FloatArray) -> None:
+    """A ModelError if an axis end point's speed ``s0``, ``s1`` (m/s) exceeds its bound
+    ``v_max`` (m/s): the swept volume would not contain it."""
+    # Rounding in a tracker or a finite difference may put a speed a hair above its bound.
+    limit = v_max + 1e-9 * (1.0 + v_max)
+    if (s0 > limit).any() or (s1 > limit).any():
+        worst = float(np.max(np.maximum(s0, s1) - v_max))
+        raise ModelError(
+            f"a capsule end point moves faster than its speed bound (by {worst:.3g} m/s): "
+            "the swept volume would not contain it; raise v_max or check the velocities"
+        )
+
+
 def swept_capsules(
     p0: ArrayLike,
     p1: ArrayLike,
@@ -162,23 +190,9 @@ def swept_capsules(
     """
     p0, p1, v0, v1 = (np.asarray(x, dtype=float) for x in (p0, p1, v0, v1))
     radius = np.asarray(radius, dtype=float)
-    T = float(horizon)
-    if not np.isfinite(T) or T < 0.0:
-        raise ModelError(f"horizon must be a finite time >= 0 s, got {horizon!r}")
-    v_max = np.asarray(v_max, dtype=float)
-    a_max = np.asarray(a_max, dtype=float)
-    for name, val in (("v_max", v_max), ("a_max", a_max)):
-        if not (np.isfinite(val).all() and (val >= 0.0).all()):
-            raise ModelError(f"{name} must be finite and >= 0, got {val!r}")
+    T, v_max, a_max = check_horizon_and_bounds(horizon, v_max, a_max)
     s0, s1 = row_norms(v0), row_norms(v1)
-    # Rounding in a tracker or a finite difference may put a speed a hair above its bound.
-    limit = v_max + 1e-9 * (1.0 + v_max)
-    if (s0 > limit).any() or (s1 > limit).any():
-        worst = float(np.max(np.maximum(s0, s1) - v_max))
-        raise ModelError(
-            f"a capsule end point moves faster than its speed bound (by {worst:.3g} m/s): "
-            "the swept volume would not contain it; raise v_max or check the velocities"
-        )
+    check_speeds(s0, s1, v_max)
     fix0, mid0 = reach_bound(s0, T, v_max, a_max)
     fix1, mid1 = reach_bound(s1, T, v_max, a_max)
     grow_fix = np.maximum(fix0, fix1)
