@@ -64,7 +64,8 @@ def safety_rows(geo: RobotGeometry, S0: np.ndarray, S1: np.ndarray, SR: np.ndarr
     n = geo.J0.shape[2]
     order = np.argsort(d, axis=None)
     order = order[d.reshape(-1)[order] < cfg.pair_cutoff][: cfg.max_pairs]
-    pairs = np.stack(divmod(order, d.shape[1]), axis=1)       # (row, column) of each pair
+    pairs = np.empty((order.size, 2), np.intp)                # (row, column) of each pair
+    pairs[:, 0], pairs[:, 1] = np.divmod(order, d.shape[1])
     E = np.zeros((cfg.max_pairs, n))
     H = np.full(cfg.max_pairs, PAD_H)
     Jp = point_jacobians(geo, dist)
