@@ -146,3 +146,18 @@ def test_a_constraint_on_another_systems_symbol_names_it():
     first.constraint(x1 + u2, ub=1.0)
     with pytest.raises(ModelError, match=r"stage constraint uses u, which is not"):
         HybridMPC(first, Cost().track(x1, 1.0), horizon=3)
+
+
+def test_an_initial_state_outside_its_bounds_is_infeasible_and_named():
+    """x0 beyond a declared state bound (the big-M rows hold only inside them) is status
+    INFEASIBLE naming the state, not an answer; on the bound (within 1e-9) it is solved.
+    Sabotage: the check skipped, fails (an optimal answer is returned, seen)."""
+    from toolbox.solution import Status
+
+    s, cost = _simple()
+    mpc = HybridMPC(s, cost, 3)
+    for x0 in (1.0 + 1e-6, -1.0 - 1e-6):
+        sol = mpc.solve([x0])
+        assert sol.status is Status.INFEASIBLE
+        assert "x0 violates the declared bounds of x" in sol.message
+    assert mpc.solve([1.0 + 1e-10]).status is Status.OPTIMAL

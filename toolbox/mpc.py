@@ -238,6 +238,14 @@ class HybridMPC:
                 "constants and norm "
                 "bounds were derived from them, so widen the bounds where it is declared")
 
+    def _x0_box(self) -> tuple[np.ndarray, np.ndarray]:
+        """The declared state bounds with the 1e-9 tolerance of :meth:`solve`'s check
+        (the bounds the big-M rows were derived from: fixed once the MPC is built)."""
+        box = getattr(self, "_x0_bounds", None)
+        if box is None:
+            box = self._x0_bounds = (self.stage.lbx - 1e-9, self.stage.ubx + 1e-9)
+        return box
+
     def parameter_layout(self) -> list[tuple[str, tuple[int, int], int, int]]:
         """Where each declared parameter sits in a stage's parameter vector:
         ``(name, shape, size, start)`` in declaration order."""
@@ -306,8 +314,12 @@ class HybridMPC:
         """
         x0 = np.asarray(x0, float).reshape(-1)
         pvec = self.parameter_vector(x0, params, previous)
-        bad = np.flatnonzero((x0 < self.stage.lbx - 1e-9) | (x0 > self.stage.ubx + 1e-9))
-        if bad.size:
+        lo, hi = self._x0_box()
+        if not ((x0 >= lo).all() and (x0 <= hi).all()):
+            bad = np.flatnonzero((x0 < lo) | (x0 > hi))
+        else:
+            bad = ()
+        if len(bad):
             lab = self.stage.x_labels(0)[bad[0]]
             return Solution(Status.INFEASIBLE, backend=backend or self.backend,
                             message=f"x0 violates the declared bounds of {lab}; the big-M "
