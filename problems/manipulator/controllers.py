@@ -112,9 +112,16 @@ class HybridController(Controller):
         self.recovery.reset()
 
     def _ee_of(self, target) -> np.ndarray:
+        """The end effector's position at ``target`` (m), kept while the target's value
+        rounded to 12 decimals is the same (a target of the same bytes as the last one is
+        recognised without rounding)."""
+        raw = np.asarray(target, float).tobytes()
+        if raw == getattr(self, "_ee_raw", None):
+            return self._ee_target
         key = tuple(np.round(target, 12))
         if getattr(self, "_ee_key", None) != key:
             self._ee_key, self._ee_target = key, self.robot.snapshot(target).ee_position
+        self._ee_raw = raw
         return self._ee_target
 
     def parameters(self, q, qd, target, human) -> tuple[dict, dict, object]:

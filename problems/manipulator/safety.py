@@ -47,7 +47,7 @@ class SafetyRows:
     @property
     def min_distance(self) -> float:
         """Smallest robot to swept-volume distance, m."""
-        return float(np.min(self.distances.distance))
+        return float(self.distances.distance.min())
 
 
 def point_jacobians(geo: RobotGeometry, dist: CapsuleDistance) -> np.ndarray:

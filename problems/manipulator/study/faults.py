@@ -318,7 +318,7 @@ class FaultGuard:
             self.ctrl.reset()
             return self.fallback(q, qd, target, {"status": "controller_error",
                                                  "error": repr(err)})
-        if not np.all(np.isfinite(cmd.u)):
+        if not np.isfinite(cmd.u).all():
             self.step_faults.append("nonfinite_command")
             self.ctrl.reset()
             return self.fallback(q, qd, target, {**cmd.info, "status": "nonfinite_command"},
