@@ -72,7 +72,7 @@ class TabulatedScenario:
     def state(self, t: float | ArrayLike) -> HumanState:
         """The person at time ``t`` (s) (or at each time of an array), robot base frame:
         the scenario's ``state(t)``, looked up when every time is in the table."""
-        if np.ndim(t) == 0:
+        if type(t) is float or np.ndim(t) == 0:
             i = self._index.get(float(t))
             if i is None:
                 self.misses += 1
@@ -82,13 +82,21 @@ class TabulatedScenario:
             return HumanState(float(t), f["P0"][i].copy(), f["P1"][i].copy(),
                               f["V0"][i].copy(), f["V1"][i].copy(), *self._constant)
         ts = np.asarray(t, dtype=float)
-        idx = [self._index.get(float(v)) for v in ts.reshape(-1)]
-        if any(i is None for i in idx):
+        get = self._index.get
+        idx = [get(v) for v in ts.reshape(-1).tolist()]
+        if None in idx:
             self.misses += 1
             return self.scenario.state(t)
         self.hits += 1
-        sel = np.asarray(idx, dtype=int).reshape(ts.shape)
         f = self._fields
+        first = idx[0] if idx else 0
+        if ts.ndim == 1 and idx == list(range(first, first + len(idx))):
+            # consecutive entries (the audit's sub-steps, as a rule): copies of a slice,
+            # the same arrays as the gather below
+            sel = slice(first, first + len(idx))
+            return HumanState(ts.copy(), f["P0"][sel].copy(), f["P1"][sel].copy(),
+                              f["V0"][sel].copy(), f["V1"][sel].copy(), *self._constant)
+        sel = np.asarray(idx, dtype=int).reshape(ts.shape)
         return HumanState(ts.copy(), f["P0"][sel], f["P1"][sel], f["V0"][sel],
                           f["V1"][sel], *self._constant)
 
