@@ -133,9 +133,9 @@ MUTATIONS = (
              "if self._last is None or t - self._last_t > self.spec.max_hold_s + 1e-9:",
              "if self._last is None or t - self._last_t > 1e9:",
              "a lost measurement is held forever, never braking"),
-    Mutation("nan_passes", M + "study/faults.py", "if not np.all(np.isfinite(cmd.u)):",
+    Mutation("nan_passes", M + "study/faults.py", "if not np.isfinite(cmd.u).all():",
              "if False:", "a non-finite command reaches the drives"),
-    Mutation("jump_unlogged", M + "study/faults.py", "if np.any(moved > allowed):",
+    Mutation("jump_unlogged", M + "study/faults.py", "if (moved > allowed).any():",
              "if False:", "a jumping measurement is not logged", safety=False),
     # --- the audit (the instrument every safety test reads)
     Mutation("audit_one_instant", M + "study/audit.py",
