@@ -39,6 +39,7 @@ def pinv(a: np.ndarray, rcond: float) -> np.ndarray:
     entries or singular values do not sum to a finite number (a NaN, an infinity, an SVD
     that did not converge), or any other array, goes to ``np.linalg.pinv``: its answer or its
     ``LinAlgError``."""
+    a = np.asarray(a)
     if (_SVD_THIN is None or a.ndim != 2 or a.size == 0 or a.dtype != np.float64
             or not math.isfinite(np.add.reduce(a, axis=None))):
         return np.linalg.pinv(a, rcond=rcond)

@@ -6,10 +6,10 @@ reduction sums three squares, the reach bounds as :func:`~toolbox.geometry.reach
 writes them), written in SX for one capsule and mapped over the capsules, compiled where
 gcc is found (:func:`toolbox.reductions.compiled.compiled_or_interpreted`: the virtual
 machine's bits otherwise) and evaluated through a preallocated buffer.  About forty small
-NumPy operations become one call: a few microseconds for a person's nine capsules instead
-of about a hundred.  The inputs are checked exactly as the NumPy version checks them
-(the same errors); that version stays the reference (tests/test_geometry.py compares
-every field bit for bit).
+NumPy operations become one call and the input checks: about 25 us for a person's nine
+capsules instead of about 55 (a micro-benchmark; more in the control loop).  The inputs
+are checked exactly as the NumPy version checks them (the same errors); that version
+stays the reference (tests/test_geometry.py compares every field bit for bit).
 """
 
 from __future__ import annotations
