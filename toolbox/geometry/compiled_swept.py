@@ -31,17 +31,12 @@ _OUTS = (("p0", 3), ("p1", 3), ("radius", 1), ("growth", 1), ("shifted", 1), ("s
          ("s1", 1))
 
 
-def _norm3(v):
-    """``np.sqrt(np.add.reduce(v * v, axis=-1))`` of a 3-vector, NumPy's order."""
-    return ca.sqrt((v[0] * v[0] + v[1] * v[1]) + v[2] * v[2])
-
-
 def _capsule_function() -> ca.Function:
     """``(x, T, allow_shift) -> _OUTS`` for one capsule, ``x`` as :data:`_N_IN`."""
     x, T, allow = ca.SX.sym("x", _N_IN), ca.SX.sym("T"), ca.SX.sym("allow_shift")
     p0, p1, v0, v1 = x[0:3], x[3:6], x[6:9], x[9:12]
     radius, v_max, a_max = x[12], x[13], x[14]
-    s0, s1 = _norm3(v0), _norm3(v1)
+    s0, s1 = ca.norm_2(v0), ca.norm_2(v1)            # (x0 x0 + x1 x1) + x2 x2, as NumPy
     drift = 0.5 * a_max * T * T                       # reach_bound's expressions
     reach = v_max * T
     fix0, fix1 = ca.fmin(s0 * T + drift, reach), ca.fmin(s1 * T + drift, reach)
