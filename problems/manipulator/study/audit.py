@@ -25,6 +25,7 @@ Of several contact instants within one step the largest speeds and energy are ke
 
 from __future__ import annotations
 
+import functools
 import weakref
 from dataclasses import dataclass
 
@@ -98,19 +99,27 @@ def true_distance(robot, q0, qd0, u, human_at, t: float, Ts: float, human0=None)
     the first instant.  :func:`true_distance_reference` is the same audit one instant at
     a time, the reference the tests compare with.
     """
-    taus = Ts * np.arange(SUBSTEPS + 1) / SUBSTEPS
+    taus, half_sq = _instants(float(Ts))
     batch = _batched(human_at, t + taus)
     if batch is None:
         return true_distance_reference(robot, q0, qd0, u, human_at, t, Ts)
     P0, P1 = batch.P0.copy(), batch.P1.copy()
     if human0 is not None:
         P0[0], P1[0] = human0.P0, human0.P1
-    # _state_at's operations at every instant at once: its scalar 0.5 tau^2 per instant
-    half_sq = np.array([0.5 * float(tau) ** 2 for tau in taus])
-    Q = q0 + taus[:, None] * qd0 + half_sq[:, None] * u
+    Q = q0 + taus[:, None] * qd0 + half_sq[:, None] * u      # _state_at at every instant
     audit = _instants_function(robot, P0.shape[1])
     axis = audit(Q, P0, P1)
     return float((axis - audit.radii[None, :, None] - batch.radii[None, None, :]).min())
+
+
+@functools.lru_cache(maxsize=8)
+def _instants(Ts: float) -> tuple[np.ndarray, np.ndarray]:
+    """The audit's offsets ``tau`` in one sample interval (s) and ``_state_at``'s scalar
+    ``0.5 tau^2`` of each (s^2), formed once per ``Ts`` (read-only)."""
+    taus = Ts * np.arange(SUBSTEPS + 1) / SUBSTEPS
+    half_sq = np.array([0.5 * float(tau) ** 2 for tau in taus])
+    taus.flags.writeable = half_sq.flags.writeable = False
+    return taus, half_sq
 
 
 class _InstantsAudit:
