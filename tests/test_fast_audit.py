@@ -113,3 +113,27 @@ def test_without_a_compiler_the_audit_runs_interpreted(yumi, monkeypatch, caplog
         audit = _InstantsAudit(yumi, 9)
     assert audit._fun.class_name() == "Map"
     assert "no C compiler" in caplog.text
+
+
+def test_the_human_given_for_the_first_instant_is_the_one_audited_there(yumi, paper):
+    """``human0`` (the person the caller already has at t) replaces the batch's first
+    instant: with a person moved 0.3 m towards the robot at t only, the batched audit
+    equals the reference that sees that person at t and the scenario afterwards, and is
+    below the audit without it.  Sabotage: ``human0`` ignored, fails (seen)."""
+    from dataclasses import replace
+
+    t, Ts = 2.0, 0.05
+    q = 0.5 * (yumi.q_lower + yumi.q_upper)
+    qd, u = np.zeros(yumi.n), np.zeros(yumi.n)
+    here = paper.state(t)
+    centre = here.P0.mean(axis=0)
+    shift = -0.3 * centre / np.linalg.norm(centre)          # towards the robot's base
+    moved = replace(here, P0=here.P0 + shift, P1=here.P1 + shift)
+
+    def seen(tt):
+        return moved if np.ndim(tt) == 0 and tt == t else paper.state(tt)
+
+    got = true_distance(yumi, q, qd, u, paper.state, t, Ts, moved)
+    ref = true_distance_reference(yumi, q, qd, u, seen, t, Ts)
+    assert abs(got - ref) < 1e-12
+    assert got < true_distance(yumi, q, qd, u, paper.state, t, Ts) - 1e-3
