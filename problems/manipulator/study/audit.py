@@ -103,12 +103,9 @@ def true_distance(robot, q0, qd0, u, human_at, t: float, Ts: float, human0=None)
     batch = _batched(human_at, t + taus)
     if batch is None:
         return true_distance_reference(robot, q0, qd0, u, human_at, t, Ts)
-    P0, P1 = batch.P0.copy(), batch.P1.copy()
-    if human0 is not None:
-        P0[0], P1[0] = human0.P0, human0.P1
     Q = q0 + taus[:, None] * qd0 + half_sq[:, None] * u      # _state_at at every instant
-    audit = _instants_function(robot, P0.shape[1])
-    axis = audit(Q, P0, P1)
+    audit = _instants_function(robot, batch.P0.shape[1])
+    axis = audit(Q, batch.P0, batch.P1, None if human0 is None else (human0.P0, human0.P1))
     return float((axis - audit.radii[None, :, None] - batch.radii[None, None, :]).min())
 
 
@@ -142,11 +139,15 @@ class _InstantsAudit:
         self._fun = fun
         self._buf, self._trigger = bind_buffers(fun, (self._Q, self._B), (self._out,))
 
-    def __call__(self, Q: np.ndarray, P0: np.ndarray, P1: np.ndarray) -> np.ndarray:
+    def __call__(self, Q: np.ndarray, P0: np.ndarray, P1: np.ndarray,
+                 first: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
         """Axis distances (k, nc, nh), m, for joint positions Q (k, n) and the human's
-        capsule axes P0, P1 (k, nh, 3)."""
+        capsule axes P0, P1 (k, nh, 3); ``first``, the axes (P0, P1) (nh, 3) to use at
+        the first instant instead."""
         self._Q[:] = Q
         self._B[..., :3], self._B[..., 3:] = P0, P1
+        if first is not None:
+            self._B[0, :, :3], self._B[0, :, 3:] = first
         self._trigger()
         return self._out
 
