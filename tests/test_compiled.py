@@ -126,6 +126,71 @@ def test_a_fresh_copy_carries_nothing_over():
         np.testing.assert_array_equal(copy.memory[1], new.memory[1])
 
 
+def _same_solution(a, b) -> None:
+    """Equal answers, bit for bit (the timing aside)."""
+    assert a.status is b.status and a.message == b.message and a.nodes == b.nodes
+    assert a.cost == b.cost or (np.isnan(a.cost) and np.isnan(b.cost))
+    np.testing.assert_array_equal(a.x, b.x)
+    np.testing.assert_array_equal(a.modes, b.modes)
+    ca, cb = a.certificate, b.certificate
+    assert (ca is None) == (cb is None)
+    if ca is not None:
+        assert (ca.search, ca.evidence, ca.corrected) == (cb.search, cb.evidence, cb.corrected)
+        for name in ("primal_residual", "integrality", "leaf_gap"):
+            np.testing.assert_array_equal(getattr(ca, name), getattr(cb, name))
+
+
+@pytest.mark.parametrize("presolve_", [True, False])
+def test_held_buffers_give_the_copies_answers(presolve_):
+    """The compiled path hands ``cbnb`` its buffers (read-only views with their
+    addresses, ``CompiledMIQP.held``) instead of copies: the same MIQP and the same
+    answer; a held MIQP whose arrays were replaced (``MIQP.evolve``) is loaded as the
+    new arrays, not as the buffers.  Sabotage: ``HeldArrays.owns`` answering True for
+    any MIQP that carries the record (the evolved problem is solved as the buffers';
+    fails, seen)."""
+    from toolbox.backends import solve
+    from toolbox.backends.cbnb import Memory
+
+    _, fast = switched_mpcs(4, presolve=presolve_)
+    numeric = fast.chain.problem
+    for seed in range(8):
+        x0, params = _Switched._draw(seed)
+        pvec = fast.parameter_vector(x0, params)
+        copy = numeric(pvec)
+        held = numeric.held(pvec)
+        assert_same_miqp(held, copy)
+        assert not held.H.flags.writeable and not held.A.flags.writeable
+        assert held.meta["held"].owns(held) and not held.meta["held"].owns(copy)
+        mem_a, mem_b = Memory(), Memory()
+        _same_solution(solve(held, "cbnb", memory=mem_a), solve(copy, "cbnb", memory=mem_b))
+        moved = held.evolve(f=held.f + 3.0 * (seed + 1), lbA=held.lbA - 0.5)
+        assert not moved.meta["held"].owns(moved)
+        ref = moved.evolve(H=moved.H.copy(), f=moved.f.copy(), A=moved.A.copy(),
+                           lbA=moved.lbA.copy(), ubA=moved.ubA.copy(), lbx=moved.lbx.copy(),
+                           ubx=moved.ubx.copy(),
+                           meta={k: v for k, v in moved.meta.items() if k != "held"})
+        _same_solution(solve(moved, "cbnb", memory=mem_a), solve(ref, "cbnb", memory=mem_b))
+
+
+def test_solve_takes_the_held_path_only_for_cbnb():
+    """``HybridMPC.solve`` hands the held buffers to a backend that declares
+    ``held_arrays`` (cbnb) and copies to every other, with the same answers as
+    ``miqp()``'s copies."""
+    from toolbox import backends
+
+    _, fast = switched_mpcs(4)
+    numeric = fast.chain.problem
+    x0, params = _Switched._draw(2)
+    pvec = fast.parameter_vector(x0, params)
+    assert "held" in fast._step_miqp(pvec, "cbnb").meta
+    assert "held" not in fast._step_miqp(pvec, "daqp").meta
+    assert [n for n, info in backends.BACKENDS.items() if info.held_arrays] == ["cbnb"]
+    a = fast.solve(x0, params, backend="cbnb")
+    b = backends.solve(numeric(pvec), "cbnb")
+    assert a.status is b.status and a.cost == b.cost
+    np.testing.assert_array_equal(a.x, b.x)
+
+
 def _next_state(model, x, sol) -> np.ndarray:
     """The first predicted state of the solution (the model is exact here)."""
     tr = sol.variables

@@ -324,8 +324,8 @@ class HybridMPC:
             return Solution(Status.INFEASIBLE, backend=backend or self.backend,
                             message=f"x0 violates the declared bounds of {lab}; the big-M "
                                     "rows are only valid inside the bounds")
-        q = self._numeric(pvec)
         name = backend or self.backend
+        q = self._step_miqp(pvec, name)
         opts = self._options(name)
         sol = backends.solve(q, name,
                              time_limit=time_limit if time_limit is not None else
@@ -336,6 +336,18 @@ class HybridMPC:
         if not sol.ok:
             return sol
         return evolve(sol, variables=self.chain.invert(MIQPPoint(sol.x, pvec)))
+
+    def _step_miqp(self, pvec: np.ndarray, backend: str) -> MIQP:
+        """This step's MIQP for ``backend``: on the compiled path, for a backend that
+        keeps nothing past its call (``BackendInfo.held_arrays``), the compiled buffers
+        themselves (read-only views valid until the next step), else a copy."""
+        held = getattr(self._numeric, "held", None)
+        if held is not None:
+            info = backends.BACKENDS.get(backend.lower()) if isinstance(backend, str) \
+                else None
+            if info is not None and info.held_arrays:
+                return held(pvec)
+        return self._numeric(pvec)
 
     def _options(self, backend: str) -> dict:
         """The backend options of a solve: the controller's, and for ``cbnb`` the solver

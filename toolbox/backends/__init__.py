@@ -72,6 +72,11 @@ class BackendInfo:
         the ``node_limit`` of :func:`solve`), or ``""`` when it has none: the registry
         then solves to the end and turns a search longer than the budget into a limit
         status (see :func:`solve`).
+    held_arrays : bool
+        True for a backend that keeps no reference to the MIQP past its call (nor
+        writes to it), so that a caller may hand it read-only views of buffers it
+        rewrites at the next step, with their addresses (:mod:`._held`; the compiled
+        per-step path does, for ``cbnb``).
     """
 
     module: str
@@ -80,6 +85,7 @@ class BackendInfo:
     description: str
     milp_only: bool = False
     node_limit: str = ""
+    held_arrays: bool = False
 
 
 BACKENDS: dict[str, BackendInfo] = {
@@ -96,7 +102,8 @@ BACKENDS: dict[str, BackendInfo] = {
         "toolbox.backends.cbnb", "daqp", 'pip install "daqp>=0.11" (and gcc)',
         "the toolbox's stage-wise branch and bound compiled (C, built on first use) over "
         "DAQP QPs, a tighter exact relaxation; exact by construction, the fastest for "
-        "strictly convex MIQPs; hands other problems to bnb", node_limit="node_limit"),
+        "strictly convex MIQPs; hands other problems to bnb", node_limit="node_limit",
+        held_arrays=True),
     "enumeration": BackendInfo(
         "toolbox.backends.enumeration", "daqp", 'pip install "daqp>=0.11"',
         "exact enumeration of admissible mode sequences, one QP each, pruned by valid "
@@ -312,13 +319,15 @@ def solve(miqp: MIQP, backend: str = "daqp", *, time_limit: float | None = None,
     native = _node_option(backend, node_limit)
     miqp.check_binaries()
     t0 = time.perf_counter()
-    sol = with_timing(module.solve(miqp, time_limit=time_limit, warm_start=ws,
-                                   **native, **options), 0.0, module.NAME)
+    sol = module.solve(miqp, time_limit=time_limit, warm_start=ws, **native, **options)
+    if sol.backend != module.NAME or sol.solve_time_s != 0.0:
+        sol = with_timing(sol, 0.0, module.NAME)
     if node_limit is not None and not native and sol.nodes > node_limit:
         sol = _over_budget(miqp, sol, ws, node_limit)
     t1 = time.perf_counter()
     sol = certify(miqp, sol)
     t2 = time.perf_counter()
-    if sol.certificate is not None:
-        sol = evolve(sol, certificate=evolve(sol.certificate, time_s=t2 - t1))
-    return with_timing(sol, t2 - t0, module.NAME)
+    if sol.certificate is None:
+        return with_timing(sol, t2 - t0, module.NAME)
+    return evolve(sol, certificate=evolve(sol.certificate, time_s=t2 - t1),
+                  solve_time_s=t2 - t0, backend=module.NAME)

@@ -31,17 +31,38 @@ _FAST_SOLUTION = _plain_dataclass(Solution) and _SOLUTION_FIELDS == {
 
 
 def new_solution(status: Status, cost: float, x: np.ndarray, modes: np.ndarray,
-                 nodes: int, backend: str, message: str) -> Solution:
-    """``Solution(status, cost, x, {}, modes, 0.0, nodes, backend, message)`` without the
-    frozen dataclass's per-field ``object.__setattr__`` (a few microseconds per solve)."""
+                 nodes: int, backend: str, message: str,
+                 certificate: Certificate | None = None) -> Solution:
+    """``Solution(status, cost, x, {}, modes, 0.0, nodes, backend, message, certificate)``
+    without the frozen dataclass's per-field ``object.__setattr__`` (a few microseconds
+    per solve)."""
     if not _FAST_SOLUTION:                 # pragma: no cover - Solution changed shape
         return Solution(status, cost=cost, x=x, modes=modes, nodes=nodes, backend=backend,
-                        message=message)
+                        message=message, certificate=certificate)
     sol = object.__new__(Solution)
     sol.__dict__.update(status=status, cost=cost, x=x, variables={}, modes=modes,
                         solve_time_s=0.0, nodes=nodes, backend=backend, message=message,
-                        certificate=None)
+                        certificate=certificate)
     return sol
+
+
+_CERTIFICATE_FIELDS = frozenset(f.name for f in dataclasses.fields(Certificate))
+_FAST_CERTIFICATE = _plain_dataclass(Certificate) and _CERTIFICATE_FIELDS == {
+    "primal_residual", "integrality", "leaf_gap", "search", "evidence", "corrected",
+    "time_s"}
+
+
+def new_certificate(primal_residual: float, integrality: float, leaf_gap: float,
+                    search: str, evidence: str) -> Certificate:
+    """``Certificate(primal_residual, integrality, leaf_gap, search, evidence)`` without
+    the frozen dataclass's per-field set-up."""
+    if not _FAST_CERTIFICATE:              # pragma: no cover - Certificate changed shape
+        return Certificate(primal_residual, integrality, leaf_gap, search, evidence)
+    cert = object.__new__(Certificate)
+    cert.__dict__.update(primal_residual=primal_residual, integrality=integrality,
+                         leaf_gap=leaf_gap, search=search, evidence=evidence, corrected="",
+                         time_s=0.0)
+    return cert
 
 
 def with_timing(sol: Solution, solve_time_s: float, backend: str) -> Solution:

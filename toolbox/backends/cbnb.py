@@ -45,8 +45,8 @@ from ..errors import BackendError
 from ..miqp import MIQP
 from ..solution import Certificate, Solution, Status
 from . import native as _native
-from ._solution import evolve
-from .common import binary_bounds, make_solution, trivial_infeasibility
+from ._solution import new_certificate, new_solution
+from .common import binary_bounds, make_solution, modes, trivial_infeasibility
 
 NAME = "cbnb"
 
@@ -88,6 +88,7 @@ class _Call:
         self.p_ref = ctypes.addressof(self.problem)
         self.r_ref = ctypes.addressof(self.result)
         self.x = np.zeros(1)
+        self.x_ref = self.x.ctypes.data
         self.ints: dict[str, tuple[np.ndarray, np.ndarray, int]] = {}
         self.keep: list = []
 
@@ -105,6 +106,30 @@ class _Call:
         n, m = miqp.n, miqp.m
         p, keep = self.problem, []
         p.n, p.m, p.nb, p.c = n, m, miqp.binary.size, float(miqp.c)
+        held = miqp.meta.get("held") if miqp.meta else None
+        if held is not None and held.owns(miqp):     # the compiled path's own buffers
+            (p.H, p.f, p.lbx, p.ubx, p.A, p.lbA, p.ubA, rows) = held.addresses
+            p.row_ids = rows if held.arrays[7] is not None else None
+            keep.append(held)
+        else:
+            self._load_arrays(miqp, keep)
+        p.binary = self._int_array("binary", miqp.binary)
+        p.stage = self._int_array("stage", miqp.binary_stage)
+        if warm is not None:
+            arr, p.warm = _address(np.asarray(warm), np.float64)
+            keep.append(arr)
+        else:
+            p.warm = None
+        if self.x.size < n:
+            self.x = np.zeros(n)
+            self.x_ref = self.x.ctypes.data
+        self.result.x = self.x_ref
+        self.keep = keep
+
+    def _load_arrays(self, miqp: MIQP, keep: list) -> None:
+        """The MIQP's arrays (converted to C-contiguous doubles where needed) into the
+        problem structure; the converted arrays go to ``keep``."""
+        p, n, m = self.problem, miqp.n, miqp.m
         for name in ("H", "f", "lbx", "ubx"):
             arr, addr = _address(getattr(miqp, name), np.float64)
             keep.append(arr)
@@ -114,20 +139,9 @@ class _Call:
             arr, addr = _address(arr if m else np.zeros(n), np.float64)
             keep.append(arr)
             setattr(p, name, addr)
-        p.binary = self._int_array("binary", miqp.binary)
-        p.stage = self._int_array("stage", miqp.binary_stage)
         rows = miqp.meta.get("rows") if miqp.meta else None
         p.row_ids = self._int_array("rows", rows) if rows is not None and len(rows) == m \
             else None
-        if warm is not None:
-            arr, p.warm = _address(np.asarray(warm), np.float64)
-            keep.append(arr)
-        else:
-            p.warm = None
-        if self.x.size < n:
-            self.x = np.zeros(n)
-        self.result.x = self.x.__array_interface__["data"][0]
-        self.keep = keep
 
     def run(self, node_limit: int | None, time_limit: float | None, tighten: bool,
             fresh: bool, memory: int | None) -> _native.Result:
@@ -219,10 +233,10 @@ def solve(miqp: MIQP, *, time_limit: float | None = None,
 def _answer(miqp: MIQP, call: _Call, res, time_limit, warm_start, node_limit) -> Solution:
     st, nodes = res.status, res.nodes
     if st == 0:
-        sol = make_solution(miqp, Status.OPTIMAL, call.x[:miqp.n].copy(), nodes=nodes,
-                            backend=NAME, cost=res.cost,
-                            message=f"proved optimal after {nodes} QPs ({_counts(res)})")
-        return evolve(sol, certificate=_leaf_certificate(res))
+        x = call.x[:miqp.n].copy()
+        return new_solution(Status.OPTIMAL, res.cost, x, modes(miqp, x), nodes, NAME,
+                            f"proved optimal after {nodes} QPs ({_counts(res)})",
+                            _leaf_certificate(res))
     if st == 1:
         return _infeasible(miqp, res)
     if st == 2:
@@ -250,10 +264,10 @@ def _counts(res) -> str:
 
 
 def _leaf_certificate(res) -> Certificate:
-    return Certificate(float(res.primal), float(res.integrality), float(res.leaf_gap),
-                       SEARCH, f"pattern QP: the leaf's relaxation, KKT checked in C with "
-                       f"DAQP's multipliers (proven gap {res.leaf_gap:.1e}); residuals "
-                       "measured in C")
+    return new_certificate(res.primal, res.integrality, res.leaf_gap, SEARCH,
+                           f"pattern QP: the leaf's relaxation, KKT checked in C with "
+                           f"DAQP's multipliers (proven gap {res.leaf_gap:.1e}); residuals "
+                           "measured in C")
 
 
 def _infeasible(miqp: MIQP, res) -> Solution:

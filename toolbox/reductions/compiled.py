@@ -174,14 +174,18 @@ class CompiledMIQP:
         self._args = args
         self._args_ref = ctypes.addressof(args)
         self._meta = {"row_names": qp.row_names, "formulation": qp.formulation}
+        self._views: dict[int, tuple] = {}      # k -> read-only views of k rows (held)
+
+    def _run(self, pvec: np.ndarray) -> int:
+        """Evaluate the data and presolve into the held buffers; the number of rows."""
+        self.data.evaluate(pvec)
+        return self._lib.hmpc_miqp_data_args(self._args_ref)
 
     def __call__(self, pvec: np.ndarray) -> MIQP:
         """The (presolved) numeric MIQP at parameter vector ``pvec``: the same as
         ``presolve(data(pvec))`` (:class:`~.presolve.PresolvedMIQP`)."""
-        d = self.data
-        d.evaluate(pvec)
-        k = self._lib.hmpc_miqp_data_args(self._args_ref)
-        qp = d.qp
+        k = self._run(pvec)
+        qp = self.data.qp
         meta = dict(self._meta)
         if self.do_presolve:
             meta["rows"] = self.keep[:k].astype(int)
@@ -190,6 +194,37 @@ class CompiledMIQP:
                             ubA=self.ubA[:k].copy(), lbx=self.lbx.copy(), ubx=self.ubx.copy(),
                             binary=qp.binary, binary_stage=qp.binary_stage,
                             binary_names=qp.binary_names, labels=qp.labels, meta=meta)
+
+    def held(self, pvec: np.ndarray) -> MIQP:
+        """The same MIQP as :meth:`__call__`, whose arrays are read-only views of the held
+        buffers instead of copies: valid until the next evaluation, for a backend that
+        keeps nothing past its call (``meta["held"]``, :mod:`toolbox.backends._held`,
+        names their addresses; the kept rows are C ints)."""
+        k = self._run(pvec)
+        views = self._views.get(k)
+        if views is None:
+            views = self._views[k] = self._held_views(k)
+        qp = self.data.qp
+        meta = dict(self._meta)
+        if self.do_presolve:
+            meta["rows"] = views[7]
+        meta["held"] = views[8]
+        return MIQP.trusted(H=views[0], f=views[1], c=float(self.c[0]), A=views[4],
+                            lbA=views[5], ubA=views[6], lbx=views[2], ubx=views[3],
+                            binary=qp.binary, binary_stage=qp.binary_stage,
+                            binary_names=qp.binary_names, labels=qp.labels, meta=meta)
+
+    def _held_views(self, k: int) -> tuple:
+        from ..backends._held import HeldArrays
+
+        bufs = (self.H, self.f, self.lbx, self.ubx, self.A, self.lbA, self.ubA)
+        views = [b.view() for b in bufs[:4]] + [b[:k] for b in bufs[4:]]
+        views.append(self.keep[:k] if self.do_presolve else None)
+        for v in views:
+            if v is not None:
+                v.flags.writeable = False
+        addresses = tuple(b.ctypes.data for b in bufs) + (self.keep.ctypes.data,)
+        return (*views, HeldArrays(tuple(views), addresses))
 
 
 class Compile(Reduction):
