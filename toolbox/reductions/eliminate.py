@@ -133,7 +133,7 @@ class ProductFactorElimination(Reduction):
         for rec in inverse_data or []:
             z = np.asarray(out[rec.z])
             f = np.zeros(z.shape[:-1] + (rec.size,))
-            for i, (c, j) in enumerate(zip(rec.coef, rec.col, strict=False)):
-                f[..., j] = z[..., i] / c
+            count = len(rec.coef)            # factor[col[i]] = z[i] / coef[i], at once
+            f[..., list(rec.col[:count])] = z[..., :count] / np.array(rec.coef)
             out[rec.factor] = f
         return out
