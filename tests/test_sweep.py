@@ -189,6 +189,38 @@ def test_the_sweep_command_is_registered_as_an_entry_point():
     assert target == "problems.manipulator.study.sweep:sweep_command"
 
 
+def test_the_sweeps_cluster_runs_with_coarser_monitoring():
+    """The LocalCluster a sweep starts runs with SWEEP_DASK_CONFIG: its scheduler's and
+    worker's periodic callbacks at those intervals (1 s tick and memory monitor, 5 s
+    system monitor, no profiler), the worker process holding the settings, and this
+    process's dask settings left as they were.  Sabotage: the cluster started outside
+    ``dask.config.set`` (the worker ticks every 20 ms; fails, seen)."""
+    import dask
+    import distributed  # noqa: F401 - its defaults enter dask's config on import
+
+    from problems.manipulator.study.sweep import SWEEP_DASK_CONFIG, _client
+
+    def intervals(server) -> dict:
+        return {k: pc.callback_time for k, pc in server.periodic_callbacks.items()}
+
+    before = {k: dask.config.get(k) for k in SWEEP_DASK_CONFIG}
+    client, cluster = _client(None, 1)
+    try:
+        keys = list(SWEEP_DASK_CONFIG)
+        held = client.run(lambda: [dask.config.get(k) for k in keys])
+        worker = client.run(lambda dask_worker: intervals(dask_worker))
+        scheduler = client.run_on_scheduler(lambda dask_scheduler: intervals(dask_scheduler))
+    finally:
+        client.close()
+        cluster.close()
+    assert list(held.values()) == [list(SWEEP_DASK_CONFIG.values())]
+    (worker,) = worker.values()
+    assert "profile" not in worker
+    assert (worker["tick"], worker["memory_monitor"], worker["monitor"]) == (1000, 1000, 5000)
+    assert (scheduler["tick"], scheduler["monitor"]) == (1000, 5000)
+    assert {k: dask.config.get(k) for k in SWEEP_DASK_CONFIG} == before
+
+
 def test_sweep_on_an_existing_scheduler(tmp_path):
     from distributed import LocalCluster
 

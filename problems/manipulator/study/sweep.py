@@ -69,6 +69,20 @@ SETTINGS_VERSION = 3     # 3: node budgets (deterministic records), the contact 
 FAILURES_LOG = "failures.log"   # a failed task's traceback, in the sweep folder
 LEAD_S = 0.5            # a reach episode starts this long before the first reach, s
 _FAULT_RATES = ("solver_failure", "solver_timeout", "measurement_nan", "measurement_missing")
+#: dask's monitoring in the LocalCluster a sweep starts, coarser than dask's defaults:
+#: the workers' statistical profiler (a stack sample every 10 ms), the event loops' tick
+#: (20 ms), the workers' memory monitor (100 ms) and the system monitor (500 ms) each
+#: interrupt the single task thread of a worker on its core.  With these, 100 runs take
+#: about 9 % less wall time on the 2-core machine (docs/benchmarks.md, "Dask's monitoring");
+#: a worker still pauses, spills or restarts on its memory limits, within 1 s.  A cluster
+#: given with ``--scheduler`` keeps its own settings (docs/safety.md has the same ones as
+#: environment variables for ``dask worker``).
+SWEEP_DASK_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+}
 
 
 # ------------------------------------------------------------------------- one run
@@ -249,6 +263,7 @@ def check_scheduler(address: str, timeout: float = CONNECT_TIMEOUT_S) -> None:
 
 
 def _client(scheduler: str | None, workers: int | None, host: str = LOOPBACK):
+    import dask
     from distributed import Client, LocalCluster
 
     if scheduler:
@@ -262,12 +277,15 @@ def _client(scheduler: str | None, workers: int | None, host: str = LOOPBACK):
     # dashboard_address=None does not disable the HTTP server (dask/distributed#8136);
     # a random port keeps several sweeps on one machine from fighting over 8787.  The
     # scheduler, the workers and the dashboard all listen on ``host`` (loopback).
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host=host,
-                           # the workers print no ERROR lines either (a failed task dumps
-                           # its traceback, heartbeats complain at shutdown): the loop
-                           # below reports a failure in one line and in FAILURES_LOG
-                           dashboard_address=f"{host}:0", silence_logs=logging.CRITICAL,
-                           env={"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"})
+    # (the scheduler reads the settings when it starts, each nanny hands them to its
+    # worker process)
+    with dask.config.set(SWEEP_DASK_CONFIG):
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host=host,
+                               # the workers print no ERROR lines either (a failed task
+                               # dumps its traceback, heartbeats complain at shutdown): the
+                               # loop below reports a failure in one line and in FAILURES_LOG
+                               dashboard_address=f"{host}:0", silence_logs=logging.CRITICAL,
+                               env={"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"})
     return Client(cluster), cluster
 
 
