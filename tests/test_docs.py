@@ -65,6 +65,9 @@ NOT_RUN = {
     "dask scheduler": "starts a long-lived server (the cluster recipe); tests/test_sweep.py "
                       "runs a sweep on a scheduler it starts and stops",
     "dask worker": "a long-lived worker of that recipe's scheduler",
+    "export DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False": "sets the recipe's dask "
+        "settings in the shell; tests/test_sweep.py checks the sweep's own cluster runs "
+        "with them",
     "hmpc sweep manipulator --runs 6 --controllers nominal,ssm": "needs the recipe's "
                                                                  "scheduler and workers",
     "hmpc sweep manipulator --runs 100": "100 runs (minutes); the 2-run sweep of "
