@@ -318,3 +318,28 @@ def test_warped_scenario_is_faster_and_keeps_the_assumed_bounds(paper):
 def test_bad_fault_specs_are_clear_errors(kwargs, match):
     with pytest.raises(ModelError, match=match):
         FaultSpec(**kwargs)
+
+
+def test_fallback_kinds_name_what_each_fallback_step_applied(yumi, paper, episodes):
+    """metrics.json's ``fallback_kinds``: every fallback step counted once under what was
+    applied.  The paper scenario's first 3 s: the recovery MIQP's steps (status
+    ``recovery``) as ``recovery``, the kinds summing to ``fallbacks``, no kind on the
+    other steps.  Every MIQP failing (an injected solver error) on a dangerous episode:
+    each step the one-step evasive correction or, where it finds none, a braking stop
+    (here 30 and 30).  Sabotage: the recovery steps labelled ``evasive`` (the assertion
+    on ``recovery`` fails, seen)."""
+    from problems.manipulator.command import FALLBACK_KINDS
+
+    metrics, log = run(yumi, paper, "hybrid", ControllerConfig(), t_max=3.0)
+    kinds = metrics["fallback_kinds"]
+    assert sum(kinds.values()) == metrics["fallbacks"] > 0
+    assert set(kinds) <= set(FALLBACK_KINDS)
+    recovery = [k for k, s in enumerate(log.status) if s == "recovery"]
+    assert recovery and kinds.get("recovery") == len(recovery)
+    assert all(log.fallback_kind[k] == "recovery" for k in recovery)
+    assert all(bool(log.fallback_kind[k]) == bool(log.fallback[k])
+               for k in range(len(log.t)))
+    failing, log_f = _run(yumi, dangerous(episodes), "hybrid", FaultSpec(solver_failure=1.0))
+    assert sum(failing["fallback_kinds"].values()) == failing["steps"]
+    assert set(failing["fallback_kinds"]) <= {"evasive", "braking"}
+    assert all(log_f.mode[k] == "fallback" for k in range(len(log_f.t)))

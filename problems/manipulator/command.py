@@ -21,6 +21,21 @@ from .trajectory import TrajectoryGenerator, braking
 log = logging.getLogger(__name__)
 
 
+#: What a fallback step applied, ``Command.info["fallback"]`` (counted per run in
+#: metrics.json's ``fallback_kinds``): the recovery MIQP's answer (its slacked safety
+#: rows), a time-limited MIQP's incumbent (it satisfies every row), the one-step evasive
+#: correction, or a braking stop.
+FALLBACK_KINDS = ("recovery", "incumbent", "evasive", "braking")
+
+
+def fallback_kind(cmd) -> str:
+    """The kind of fallback a fallback step applied (``"unlabelled"`` for a controller
+    of one's own that does not say), ``""`` for a step that is none."""
+    if not cmd.fallback:
+        return ""
+    return cmd.info.get("fallback", "unlabelled") if cmd.info else "unlabelled"
+
+
 @dataclass
 class Command:
     """One control step's output.

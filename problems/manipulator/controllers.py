@@ -200,6 +200,7 @@ class HybridController(Controller):
             info["status"] = "injected_fault"
             log.warning("t=%.2f s: solver fault injected; braking", t)
             self.mpc.reset()
+            info["fallback"] = "braking"
             return Command(self.brake(qd), "fallback", 0.0, True, info)
         u_vec, sol = self.mpc.step(x0, params, **c.solve_limits())
         info["status"] = sol.status.value
@@ -209,6 +210,7 @@ class HybridController(Controller):
         if sol.status is Status.TIME_LIMIT_FEASIBLE:
             # an incumbent satisfies every row, safety included: apply it, flag it
             log.warning("t=%.2f s: MIQP over its time budget; applying the incumbent", t)
+            info["fallback"] = "incumbent"
             return _mpc_command(sol, params, sol.solve_time_s, True, info)
         return self._fallback(t, x0, q, qd, target, params, rows, sol, info)
 
@@ -224,7 +226,7 @@ class HybridController(Controller):
             params = {k: v for k, v in params.items() if k not in BRAKING_PARAMETERS}
             _, rec = self.recovery.step(x0, params, **self.cfg.solve_limits())
             if rec.status is Status.OPTIMAL:
-                info["status"] = "recovery"
+                info["status"] = info["fallback"] = "recovery"
                 info["slack_m"] = float(np.max(rec.variables["slack"]))
                 self.mpc.memory = self.recovery.memory
                 return _mpc_command(rec, params, sol.solve_time_s + rec.solve_time_s, True,
@@ -233,10 +235,12 @@ class HybridController(Controller):
             # the evasive step knows no braking row: no first command keeps it, so stop
             log.warning("t=%.2f s: MIQP %s (%s), no first command keeps the first-step "
                         "braking row; braking", t, sol.status.value, sol.message)
+            info["fallback"] = "braking"
             return Command(self.brake(qd), "fallback", sol.solve_time_s, True, info)
         u, ok = self.evasive(q, qd, target, rows)
         what = "one-step evasive correction" if ok else "braking"
         log.warning("t=%.2f s: MIQP %s (%s); %s", t, sol.status.value, sol.message, what)
+        info["fallback"] = "evasive" if ok else "braking"
         return Command(u if ok else self.brake(qd), "fallback", sol.solve_time_s, True, info)
 
 
@@ -284,6 +288,7 @@ class OneStepController(Controller):
         if sol.status is not Status.OPTIMAL:
             log.warning("t=%.2f s: one_step avoidance QP %s (%s); braking", t,
                         sol.status.value, sol.message)
+            info["fallback"] = "braking"
             return Command(self.brake(qd), "avoidance", dt, True, info)
         return Command(sol.x[:robot.n], "avoidance", dt, False, info)
 

@@ -225,6 +225,7 @@ class ScalingController(Controller):
             a = -np.sign(sd) * min(brake, abs(sd) / Ts)
             u = d * a + _within(u_res, robot.a_max - np.abs(d * a))
             info["status"] = "no_safe_acceleration"
+            info["fallback"] = "braking"
             return Command(u, "stopped", time.perf_counter() - t0, True, info)
         v = float(np.clip(sd + Ts * a_nom, lo, max(lo, hi)))
         a = (v - sd) / Ts

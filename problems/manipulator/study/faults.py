@@ -328,7 +328,8 @@ class FaultGuard:
     def fallback(self, q, qd, target, info: dict, solve_time_s: float = 0.0) -> Command:
         """The guard's safe command when the controller cannot be used this step: the
         controller's maximal braking stop, flagged as a fallback."""
-        return Command(self.ctrl.brake(qd), "fallback", solve_time_s, True, info)
+        return Command(self.ctrl.brake(qd), "fallback", solve_time_s, True,
+                       {**info, "fallback": "braking"})
 
     def brake(self, qd) -> np.ndarray:
         """The controller's braking acceleration, rad/s^2."""

@@ -23,6 +23,7 @@ import numpy as np
 from robots.human.table import scripted, tabulate
 from toolbox.errors import ModelError
 
+from ..command import fallback_kind
 from ..config import ControllerConfig, ISOConfig
 from ..controllers import CONTROLLERS, check_controller_names
 from ..task import PickAndPlace, task_configurations
@@ -60,6 +61,7 @@ class RunLog:
     solve_ms: list = field(default_factory=list)
     step_ms: list = field(default_factory=list)
     fallback: list = field(default_factory=list)
+    fallback_kind: list = field(default_factory=list)  # per step: command.fallback_kind
     status: list = field(default_factory=list)
     phase: list = field(default_factory=list)
     faults: list = field(default_factory=list)   # per step: names of faults (faults.py)
@@ -293,6 +295,7 @@ def _record(log: RunLog, t, u, cmd, dist, s_p, step_ms, phase, v_r, touch, fault
     log.solve_ms.append(cmd.solve_time_s * 1e3)
     log.step_ms.append(step_ms)
     log.fallback.append(cmd.fallback)
+    log.fallback_kind.append(fallback_kind(cmd))
     log.status.append(cmd.info.get("status", ""))
     log.phase.append(phase)
     log.robot_speed.append(v_r)
@@ -356,11 +359,21 @@ def metrics(log: RunLog, task: PickAndPlace, ctrl, robot, scenario,
         "solve_time_ms": _stats(solve),
         "step_time_ms": _stats(log.step_ms, (50, 99, 100)),
         "fallbacks": int(np.sum(log.fallback)),
+        "fallback_kinds": _fallback_kinds(log.fallback_kind),
         "faults": _fault_counts(log.faults),
         "human_speed_ratio_max": getattr(ctrl, "max_speed_ratio", None),
         "Ts": cfg.Ts,
         "N": cfg.N,
     }
+
+
+def _fallback_kinds(kinds: list) -> dict:
+    """Fallback steps per kind (:data:`..command.FALLBACK_KINDS`), the kinds that occur."""
+    counts: dict[str, int] = {}
+    for kind in kinds:
+        if kind:
+            counts[kind] = counts.get(kind, 0) + 1
+    return dict(sorted(counts.items()))
 
 
 def _seconds(t: float) -> float:

@@ -51,7 +51,8 @@ def _per_controller(recs: list[dict]) -> dict:
         "completion_rate": len(completed) / len(recs),
         "task_time_s": _q([r["task_time_s"] for r in completed], (0, 50, 100)),
         "fallbacks": {"total": int(sum(r["fallbacks"] for r in recs)),
-                      "runs_with_fallback": int(sum(r["fallbacks"] > 0 for r in recs))},
+                      "runs_with_fallback": int(sum(r["fallbacks"] > 0 for r in recs)),
+                      "kinds": _fallback_kinds(recs)},
         "step_time_p99_ms": _q(p99, (50, 95, 100)),
         "faults": dict(sorted(faults.items())),
         "human_speed_ratio_max": _q([r.get("human_speed_ratio_max") for r in recs],
@@ -127,6 +128,20 @@ def aggregate(records: list[dict], settings: dict | None = None) -> dict:
     }
 
 
+def _fallback_kinds(recs: list[dict]) -> dict:
+    """Fallback steps per kind over the records (records written before the kinds were
+    counted have none: ``"unknown"`` holds their fallbacks, so the kinds sum to the
+    total)."""
+    kinds: dict[str, int] = {}
+    for r in recs:
+        per = r.get("fallback_kinds")
+        if per is None:
+            per = {"unknown": r["fallbacks"]} if r["fallbacks"] else {}
+        for k, v in per.items():
+            kinds[k] = kinds.get(k, 0) + int(v)
+    return dict(sorted(kinds.items()))
+
+
 def _fmt(x, spec=".3f") -> str:
     return "-" if x is None else format(x, spec)
 
@@ -152,6 +167,14 @@ def markdown(report: dict) -> str:
             f"{b['max']:.2f} | {s['completion_rate']:.1%} | {s['fallbacks']['total']} "
             f"({s['fallbacks']['runs_with_fallback']}) | {_fmt(p['p50'], '.2f')} / "
             f"{_fmt(p['max'], '.2f')} | {faults} |")
+    for c, s in report["controllers"].items():
+        kinds = s["fallbacks"].get("kinds")
+        if kinds:
+            lines += ["", f"Fallback steps of {c} by kind: "
+                      + ", ".join(f"{k} {v}" for k, v in kinds.items())
+                      + " (recovery: the recovery MIQP's answer; incumbent: a time-limited "
+                      "MIQP's; evasive: the one-step evasive correction; braking: a braking "
+                      "stop)."]
     for pair, r in report["task_time_ratios"].items():
         q = r["ratio"]
         lines += ["", f"Task time {pair}, runs where both completed: "
