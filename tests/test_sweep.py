@@ -58,9 +58,27 @@ def test_200_run_sweep_has_no_contact_for_the_hybrid(tmp_path):
     report = json.loads((out / "report.json").read_text())
     assert report["controllers"]["hybrid"]["runs"] == 200
     assert report["controllers"]["hybrid"]["runs_with_contact"] == 0
+    fallbacks = report["controllers"]["hybrid"]["fallbacks"]
+    assert fallbacks["total"] > 0
+    assert sum(fallbacks["kinds"].values()) == fallbacks["total"] == sum(
+        r["fallbacks"] for r in recs)
+    assert fallbacks["kinds"] == {k: sum(r["fallback_kinds"].get(k, 0) for r in recs)
+                                  for k in fallbacks["kinds"]}
     for fig in ("min_distance.png", "step_time_p99.png"):
         assert (out / fig).stat().st_size > 0
     assert "| hybrid | 200 | 0 (0) |" in (out / "report.md").read_text()
+
+
+def test_fallback_kinds_of_older_records_count_as_unknown():
+    """Records written before metrics.json had ``fallback_kinds`` (a resumed sweep can
+    mix them): their fallbacks count as ``unknown``, so the kinds still sum to the
+    total."""
+    from problems.manipulator.study.sweep_report import _fallback_kinds
+
+    recs = [{"fallbacks": 3, "fallback_kinds": {"recovery": 2, "braking": 1}},
+            {"fallbacks": 4}, {"fallbacks": 0}, {"fallbacks": 1, "fallback_kinds":
+                                                 {"recovery": 1}}]
+    assert _fallback_kinds(recs) == {"braking": 1, "recovery": 3, "unknown": 4}
 
 
 def test_killed_sweep_resumes_without_losing_or_redoing_runs(tmp_path, capsys):
