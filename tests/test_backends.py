@@ -609,3 +609,22 @@ def test_enumeration_reuses_its_assignments_but_not_across_logic_changes():
     assert admissible_assignments(q, lo, hi, 10**6).shape == (324, 10)
     with pytest.raises(BackendError, match="max_assignments"):
         admissible_assignments(q, lo, hi, 300)
+
+
+@pytest.mark.parametrize("stage", [[0, 0, 1, 1, 2, 2], [1, 0, 1, 0, 2, 2], [0, 0, 0, 1, 2, 2],
+                                   [0, -1, 0, 1, 1, -1], [-1] * 6, [2, 2, 1, 1, 0, 0]])
+def test_the_backends_modes_are_miqp_modes(stage):
+    """``common.modes`` (the backends' fast path, a reshape where the stages come in
+    order with equal counts) against :meth:`MIQP.modes` for ordered, interleaved, uneven,
+    partly stageless, stageless and reversed layouts.  Sabotage: every layout taken as
+    the plain reshape (four of the six fail, seen)."""
+    from toolbox.backends.common import modes
+
+    n = 9
+    q = MIQP(H=np.eye(n), f=np.zeros(n), A=np.zeros((0, n)), lbA=np.zeros(0),
+             ubA=np.zeros(0), lbx=np.zeros(n), ubx=np.ones(n), binary=np.arange(3, 9),
+             binary_stage=np.array(stage))
+    x = np.array([0.3, 0.1, 0.7, 1.0, 0.0, 1.0, 1.0, 0.0, 0.0])
+    got, want = modes(q, x), q.modes(x)
+    assert got.shape == want.shape and got.dtype == want.dtype
+    np.testing.assert_array_equal(got, want)

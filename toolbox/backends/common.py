@@ -198,7 +198,9 @@ _MODE_LAYOUTS: dict[tuple[str, bytes], tuple | None] = {}
 
 def mode_layout(stage: np.ndarray):
     """Where :meth:`MIQP.modes` puts each binary, for ``binary_stage`` ``stage``:
-    ``(positions kept, rows, columns, shape)``, or ``None`` for one row of all binaries."""
+    ``(positions kept, rows, columns, shape, plain)``, or ``None`` for one row of all
+    binaries; ``plain`` when that is the binaries in their order, reshaped (every binary
+    has a stage, stage by stage, the same number each)."""
     key = (stage.dtype.str, stage.tobytes())
     if key in _MODE_LAYOUTS:
         return _MODE_LAYOUTS[key]
@@ -211,7 +213,10 @@ def mode_layout(stage: np.ndarray):
         for k, r in enumerate(rows.reshape(-1)):
             cols[k] = count[r]
             count[r] += 1
-        layout = (keep, rows.reshape(-1), cols, (stages.size, int(count.max())))
+        rows, shape = rows.reshape(-1), (stages.size, int(count.max()))
+        plain = keep.size == stage.size and keep.size == shape[0] * shape[1] and \
+            bool(np.all(rows * shape[1] + cols == np.arange(keep.size)))
+        layout = (keep, rows, cols, shape, plain)
     if len(_MODE_LAYOUTS) >= 64:
         _MODE_LAYOUTS.clear()
     _MODE_LAYOUTS[key] = layout
@@ -224,7 +229,9 @@ def modes(miqp: MIQP, x: np.ndarray) -> np.ndarray:
     layout = mode_layout(np.asarray(miqp.binary_stage))
     if layout is None:
         return xb.reshape(1, -1)
-    keep, rows, cols, shape = layout
+    keep, rows, cols, shape, plain = layout
+    if plain:
+        return xb.reshape(shape)
     out = np.zeros(shape, int)
     out[rows, cols] = xb[keep]
     return out
