@@ -263,11 +263,13 @@ def _counts(res) -> str:
             f"{res.pruned_bound} on their own, {res.pruned_infeasible} infeasible")
 
 
+#: How a leaf's certificate was established (its proven gap is ``leaf_gap``).
+LEAF_EVIDENCE = ("pattern QP: the leaf's relaxation, KKT checked in C with DAQP's "
+                 "multipliers (the proven gap is leaf_gap); residuals measured in C")
+
+
 def _leaf_certificate(res) -> Certificate:
-    return new_certificate(res.primal, res.integrality, res.leaf_gap, SEARCH,
-                           f"pattern QP: the leaf's relaxation, KKT checked in C with "
-                           f"DAQP's multipliers (proven gap {res.leaf_gap:.1e}); residuals "
-                           "measured in C")
+    return new_certificate(res.primal, res.integrality, res.leaf_gap, SEARCH, LEAF_EVIDENCE)
 
 
 def _infeasible(miqp: MIQP, res) -> Solution:
