@@ -24,6 +24,7 @@ What each status then guarantees is written in docs/design.md ("What a status me
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -95,9 +96,10 @@ MEASURED_RESIDUALS = frozenset({"cbnb"})
 def _certify_point(miqp: MIQP, sol: Solution, search: str, exact) -> Solution:
     given = sol.certificate
     x = sol.x
-    if given is not None and np.isfinite(given.leaf_gap):
-        if sol.backend in MEASURED_RESIDUALS and np.isfinite(given.primal_residual) \
-                and np.isfinite(given.integrality):
+    # (math.isfinite: the same test on these scalars, without NumPy's call overhead)
+    if given is not None and math.isfinite(given.leaf_gap):
+        if sol.backend in MEASURED_RESIDUALS and math.isfinite(given.primal_residual) \
+                and math.isfinite(given.integrality):
             return sol if given.search else evolve(
                 sol, certificate=evolve(given, search=search))
         primal, integ = residuals(miqp, x)
