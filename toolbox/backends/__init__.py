@@ -75,7 +75,7 @@ class BackendInfo:
     held_arrays : bool
         True for a backend that keeps no reference to the MIQP past its call (nor
         writes to it), so that a caller may hand it read-only views of buffers it
-        rewrites at the next step, with their addresses (:mod:`._held`; the compiled
+        rewrites at the next step, with their addresses (:mod:`.held`; the compiled
         per-step path does, for ``cbnb``).
     """
 

@@ -198,7 +198,7 @@ class CompiledMIQP:
     def held(self, pvec: np.ndarray) -> MIQP:
         """The same MIQP as :meth:`__call__`, whose arrays are read-only views of the held
         buffers instead of copies: valid until the next evaluation, for a backend that
-        keeps nothing past its call (``meta["held"]``, :mod:`toolbox.backends._held`,
+        keeps nothing past its call (``meta["held"]``, :mod:`toolbox.backends.held`,
         names their addresses; the kept rows are C ints)."""
         k = self._run(pvec)
         views = self._views.get(k)
@@ -215,9 +215,9 @@ class CompiledMIQP:
                             binary_names=qp.binary_names, labels=qp.labels, meta=meta)
 
     def _held_views(self, k: int) -> tuple:
-        from ..backends._held import HeldArrays
+        from ..backends.held import FIELDS, HeldArrays
 
-        bufs = (self.H, self.f, self.lbx, self.ubx, self.A, self.lbA, self.ubA)
+        bufs = [getattr(self, name) for name in FIELDS]    # H, f, lbx, ubx, A, lbA, ubA
         views = [b.view() for b in bufs[:4]] + [b[:k] for b in bufs[4:]]
         views.append(self.keep[:k] if self.do_presolve else None)
         for v in views:
