@@ -315,11 +315,8 @@ class HybridMPC:
         x0 = np.asarray(x0, float).reshape(-1)
         pvec = self.parameter_vector(x0, params, previous)
         lo, hi = self._x0_box()
-        if not ((x0 >= lo).all() and (x0 <= hi).all()):
+        if not ((x0 >= lo).all() and (x0 <= hi).all()):     # (x0 is finite: pvec checked)
             bad = np.flatnonzero((x0 < lo) | (x0 > hi))
-        else:
-            bad = ()
-        if len(bad):
             lab = self.stage.x_labels(0)[bad[0]]
             return Solution(Status.INFEASIBLE, backend=backend or self.backend,
                             message=f"x0 violates the declared bounds of {lab}; the big-M "
