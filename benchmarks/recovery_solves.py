@@ -1,7 +1,7 @@
 """Which MIQP a hybrid step solves, with what outcome, nodes and time, at a horizon N.
 
     python benchmarks/recovery_solves.py [--horizon 20] [--t-max 6] [--scenario paper]
-        [--robot yumi_left] [--default-path]
+        [--robot yumi_left] [--default-path] [--set NAME=VALUE ...]
 
 Runs the hybrid controller (fast path unless ``--default-path``: cbnb over the compiled
 data) and records every ``HybridMPC.step`` of its two problems, the main MIQP and the
@@ -25,6 +25,7 @@ import numpy as np
 
 from problems.manipulator import ControllerConfig, HybridController
 from problems.manipulator.study import run
+from problems.manipulator.study.options import parse_settings
 from robots import load_robot
 from robots.human import load_scenario
 
@@ -55,10 +56,12 @@ def main() -> None:
     ap.add_argument("--robot", default="yumi_left")
     ap.add_argument("--default-path", action="store_true",
                     help="the default backend and Python data instead of the fast path")
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                    help="a controller setting, as hmpc sweep --set (e.g. stagewise_swept=true)")
     args = ap.parse_args()
     logging.disable(logging.WARNING)
     opts = {} if args.default_path else {"backend": "cbnb", "compiled": True}
-    cfg = ControllerConfig(N=args.horizon, **opts)
+    cfg = ControllerConfig(N=args.horizon, **opts).with_(**parse_settings(args.set))
     steps: list = []
     shapes: dict = {}
 
