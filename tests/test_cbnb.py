@@ -5,8 +5,9 @@
   search; infeasibility confirmed by HiGHS;
 * random strictly convex MIQPs with stage groups, logic rows, big-M rows and infeasible
   cases: the same optima as the independent reference (tests/independent, Clarabel);
-* the persistent DAQP workspace against a fresh set-up for every QP, the controller's
-  memory against none, the tightened relaxation against ``bnb``'s: the same answers;
+* the persistent DAQP workspace against a fresh set-up for every QP, the nodes resumed
+  from their parent's DAQP state against warm set-ups, the controller's memory against
+  none, the tightened relaxation against ``bnb``'s: the same answers;
 * the certificate: residuals measured in C equal the registry's, the infeasibility
   proof is the only claim that skips HiGHS's confirmation;
 * budgets, hand-over to ``bnb``, refusals.
@@ -119,6 +120,38 @@ def test_persistent_workspace_equals_fresh_setups(recorded):
                 assert np.array_equal(a.modes, b.modes)
 
 
+def _tree_counts(q: MIQP, warm_only: bool) -> tuple[int, int]:
+    """(QPs, of which resumed from the parent's DAQP state) of one compiled-tree solve."""
+    from toolbox.backends import cbnb
+
+    call = cbnb._Call()
+    call.load(q, None)
+    res = call.run(None, None, True, False, None, warm_only)
+    return int(res.nodes), int(res.resumed)
+
+
+def test_resumed_nodes_equal_warm_set_ups(recorded):
+    """A node QP continued from its parent's DAQP state (the working set, multipliers and
+    LDL factors kept per depth; the branched binaries entered as equalities) gives what
+    forming every node's working set again from its parent's gives (``warm_only``), and
+    on the recorded steps every QP below a root is answered that way.  Sabotage: resume()
+    puts back the snapshot's D but not its L (the resumed QPs fail their KKT checks and
+    are solved again warm): the count fails, seen."""
+    main, recovery = recorded
+    below, resumed = 0, 0
+    for q in main + recovery:
+        a, b = solve(q, "cbnb"), solve(q, "cbnb", warm_only=True)
+        assert same_answer(a, b, 1e-9), (a, b)
+        if a.ok:
+            assert np.array_equal(a.modes, b.modes)
+        nodes, done = _tree_counts(q, False)
+        below += nodes - 1
+        resumed += done
+        assert _tree_counts(q, True) == (nodes, 0)       # the same tree, nothing resumed
+    assert below >= 100
+    assert resumed >= 0.95 * below, (resumed, below)
+
+
 def test_memory_and_tightening_never_change_the_answer(recorded):
     from toolbox.backends.cbnb import Memory
 
@@ -201,7 +234,8 @@ def test_random_convex_fresh_memory_and_loose_agree(convex_cases):
     mem = Memory()
     for seed, q in convex_cases:
         a = solve(q, "cbnb", memory=mem)
-        for opts in ({"fresh": True}, {"tighten": False}, {"fresh": True, "tighten": False}):
+        for opts in ({"fresh": True}, {"tighten": False}, {"fresh": True, "tighten": False},
+                     {"warm_only": True}, {"warm_only": True, "tighten": False}):
             assert same_answer(a, solve(q, "cbnb", **opts), 1e-9), (seed, opts)
 
 

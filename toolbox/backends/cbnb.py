@@ -4,7 +4,9 @@ The tree of :mod:`toolbox.backends.bnb` (one group of binaries per stage, the ad
 patterns of a group as its children: 3 per stage for ``d1 + d2 <= 1``) in C
 (``csrc/hmpc_tree.c``, built on first use, :mod:`toolbox.backends.native`), over DAQP's
 QP solver with one workspace per solve whose nodes change only bounds, each node
-warm-started from its parent's working set.  What is proven is what ``bnb`` proves:
+continued from its parent's DAQP state (its working set and LDL factors, kept per depth,
+with the branched binaries entered as equalities).  What is proven is what ``bnb``
+proves:
 
 * a node is pruned only on a proven lower bound not below the incumbent: from the KKT
   check of its relaxation with DAQP's multipliers (:func:`~toolbox.backends.qp.check_kkt`,
@@ -29,9 +31,12 @@ integral (docs/design.md, "The per-step path").
 
 It needs the continuous part of the Hessian strictly convex (as DAQP's search does); other
 MIQPs, and the rare node without a certified answer, are handed to ``bnb``, and the
-message says so.  Options: ``tighten`` (default True; False gives ``bnb``'s relaxation)
-and ``fresh`` (default False; True sets DAQP up afresh for every QP, the reference for the
-persistent workspace).
+message says so.  Options: ``tighten`` (default True; False gives ``bnb``'s relaxation),
+``fresh`` (default False; True sets DAQP up afresh for every QP, the reference for the
+persistent workspace) and ``warm_only`` (default False; True forms every node's working
+set again from its parent's, the reference for the resumed nodes: by default a child QP
+continues from its parent's DAQP state, the working set and its LDL factors kept per
+depth, with only the branched binaries switched, as DAQP's own search does for a dive).
 """
 
 from __future__ import annotations
@@ -56,7 +61,7 @@ SEARCH = ("the toolbox's stage-wise branch and bound in C over DAQP QPs, every p
 #: Certificate evidence of an infeasibility proved by the tree itself.
 PROVED_INFEASIBLE = "proved infeasible by the compiled tree"
 
-OPTIONS = ("tighten", "fresh", "memory")
+OPTIONS = ("tighten", "fresh", "warm_only", "memory")
 
 
 def is_available() -> tuple[bool, str]:
@@ -144,11 +149,11 @@ class _Call:
             else None
 
     def run(self, node_limit: int | None, time_limit: float | None, tighten: bool,
-            fresh: bool, memory: int | None) -> _native.Result:
+            fresh: bool, memory: int | None, warm_only: bool = False) -> _native.Result:
         p = self.problem
         p.node_limit = 0 if node_limit is None else int(node_limit)
         p.time_limit = 0.0 if time_limit is None else float(time_limit)
-        p.tighten, p.fresh = bool(tighten), bool(fresh)
+        p.tighten, p.fresh, p.warm_only = bool(tighten), bool(fresh), bool(warm_only)
         _native.library().hmpc_tree_solve(self.p_ref, self.r_ref, memory)
         self.keep = []
         return self.result
@@ -184,8 +189,8 @@ class Memory:
 
 def solve(miqp: MIQP, *, time_limit: float | None = None,
           warm_start: np.ndarray | None = None, node_limit: int | None = None,
-          tighten: bool = True, fresh: bool = False, memory: Memory | None = None,
-          **options) -> Solution:
+          tighten: bool = True, fresh: bool = False, warm_only: bool = False,
+          memory: Memory | None = None, **options) -> Solution:
     """Solve ``miqp`` exactly with the compiled stage-wise branch and bound.
 
     Parameters
@@ -206,6 +211,9 @@ def solve(miqp: MIQP, *, time_limit: float | None = None,
         optimum); False uses ``bnb``'s relaxation.
     fresh : bool
         Set DAQP up afresh (cold) for every QP instead of updating one workspace.
+    warm_only : bool
+        Form every node's working set again from its parent's final one instead of
+        continuing from the parent's DAQP state (the path before the resumed nodes).
     memory : Memory, optional
         Carried from the previous solve of a controller (warm start of the root).
 
@@ -226,7 +234,7 @@ def solve(miqp: MIQP, *, time_limit: float | None = None,
     call = memory.call if memory is not None else _Call()
     call.load(miqp, warm_start)
     res = call.run(node_limit, time_limit, tighten, fresh,
-                   memory.pointer if memory is not None else None)
+                   memory.pointer if memory is not None else None, warm_only)
     return _answer(miqp, call, res, time_limit, warm_start, node_limit)
 
 
@@ -260,7 +268,8 @@ def _answer(miqp: MIQP, call: _Call, res, time_limit, warm_start, node_limit) ->
 
 def _counts(res) -> str:
     return (f"compiled tree; pruned: {res.pruned_parent} on the parent's bound, "
-            f"{res.pruned_bound} on their own, {res.pruned_infeasible} infeasible")
+            f"{res.pruned_bound} on their own, {res.pruned_infeasible} infeasible; "
+            f"{res.resumed} QPs resumed from the parent's state")
 
 
 #: How a leaf's certificate was established (its proven gap is ``leaf_gap``).

@@ -14,7 +14,9 @@
  *      [0, 1]) as far as Hp stays positive definite (t from the largest eigenvalue of
  *      D^1/2 (H + eps)^-1 D^1/2, checked by a Cholesky factorization);
  *   5. depth-first search, children nearest to the parent's relaxation first, each QP
- *      warm-started from its parent's working set (bounds-only DAQP updates);
+ *      continued from its parent's DAQP state (working set, multipliers and LDL factors
+ *      kept per depth; the branched binaries enter as equalities), else warm-started
+ *      from its parent's working set (bounds-only DAQP updates);
  *   6. every relaxation's answer is judged by a KKT check with DAQP's multipliers, which
  *      gives a proven lower bound J'(y) >= L for every feasible y (qp.check_kkt), and
  *      J'(y) >= L + 0.5 (y - x)'Hp (y - x), so a child that fixes binaries S to p has
@@ -41,7 +43,7 @@
 #define MAX_CHILDREN 64         /* bnb.MAX_CHILDREN */
 #define TIGHTEN_FRACTION 0.9    /* of the largest admissible shift */
 #define BIG 1e30                /* DAQP's infinity */
-#define VERSION 4
+#define VERSION 5
 
 #define QP_OPTIMAL 0
 #define QP_INFEASIBLE 1
@@ -149,6 +151,13 @@ typedef struct {
     DAQPWorkspace work;
     DAQPSettings settings;
     int ready;
+    int resumed_now;        /* the last daqp_node continued from the kept state */
+    int hot_ok;             /* the workspace holds a completed optimal solve of the node
+                             * QP with the binaries' bounds in bu/bl (hot_switch) */
+    int ws_is;              /* the workspace is the snapshot of this depth (-1: none) */
+    int snap_state;         /* snapshots: 0 not yet allocated, 1 ready, -1 no memory */
+    int snap_cap, *snap_ok, *snap_k, *snap_ws, *snap_sense;   /* see snapshot() */
+    double *snap_ld, *snap_b;
     double *bu, *bl, *xq, *xkeep, *lam;
     int *sense, *sense0;
     /* search */
@@ -173,8 +182,11 @@ static void *take(tree *t, size_t count, size_t size) {
     return p;
 }
 
+static void snapshots_free(tree *t);
+
 static void release(tree *t) {
     int i;
+    snapshots_free(t);
     if (t->ready) {
         t->work.settings = NULL;
         free_daqp_workspace(&t->work);
@@ -614,17 +626,89 @@ static void node_data(tree *t, const int *warm) {
             if (!(t->sense[i] & 4) && (warm[i] & 1)) t->sense[i] |= warm[i] & 3;
 }
 
-/* One DAQP solve of the node QP; returns DAQP's exit flag. */
+/* Add bound r (a binary fixed at the node) to DAQP's working set as an equality.  Where
+ * the working set implies the binary's value (the new row makes it singular), the
+ * mutable constraint of largest weight in the dependency leaves the working set (a
+ * dual feasible step: its multiplier is dropped), as a warm set-up would activate the
+ * equalities first.  Returns 0, or -1 when no such constraint is found in 3 tries. */
+static int enter_equality(DAQPWorkspace *w, int r) {
+    int tries, i;
+    for (tries = 0; tries < 3; tries++) {
+        int best = -1;
+        double big = 0.0;
+        w->sense[r] = (w->sense[r] & ~7) | 4;  /* immutable, upper side */
+        daqp_add_constraint(w, r, 1.0);
+        if (w->sing_ind == DAQP_EMPTY_IND) return 0;
+        if (w->sing_ind != w->n_active - 1) return -1;
+        daqp_compute_singular_direction(w);
+        for (i = 0; i < w->sing_ind; i++) {
+            double v = fabs(w->lam_star[i]);
+            if (!(w->sense[w->WS[i]] & 4) && v > big) { big = v; best = i; }
+        }
+        daqp_drop_singular_last(w);            /* r again inactive */
+        if (best < 0) return -1;
+        daqp_remove_constraint(w, best);
+        if (w->sing_ind != DAQP_EMPTY_IND) return -1;
+    }
+    return -1;
+}
+
+/* Continue DAQP from the workspace of its last solve (working set, factorization) for
+ * the node bounds nlo/nhi of the free binaries, as DAQP's own branch and bound does for
+ * a child: a binary fixed anew enters the working set as an equality, a released one
+ * leaves it, a fixed one moved to another value changes only its d.  The other
+ * constraints stay in the working set with their multipliers (dual feasible), so DAQP
+ * starts from the last node's optimal working set instead of forming it again.
+ * Returns 0, or -1 when the workspace must be formed again (it may be half changed:
+ * the caller then sets it up from node_data). */
+static int hot_switch(tree *t) {
+    DAQPWorkspace *w = &t->work;
+    int j;
+    for (j = 0; j < t->nfb; j++) {
+        int r = t->fb_red[j], pos, was_fixed, now_fixed;
+        double lo = t->nlo[j], hi = t->nhi[j], s;
+        if (lo == t->bl[r] && hi == t->bu[r]) continue;
+        was_fixed = t->bl[r] == t->bu[r];
+        now_fixed = lo == hi;
+        if (was_fixed && (w->sense[r] & 5) != 5) return -1;   /* dropped as implied */
+        s = w->scaling ? w->scaling[r] : 1.0;
+        w->dupper[r] += (hi - t->bu[r]) * s;
+        w->dlower[r] += (lo - t->bl[r]) * s;
+        t->bu[r] = hi;
+        t->bl[r] = lo;
+        if (was_fixed && now_fixed) continue;  /* the equality stays, at its new value */
+        if (w->sense[r] & 1) {
+            for (pos = 0; pos < w->n_active && w->WS[pos] != r; pos++) {}
+            if (pos == w->n_active) return -1;
+            daqp_remove_constraint(w, pos);
+            if (w->sing_ind != DAQP_EMPTY_IND) return -1;
+        }
+        w->sense[r] &= ~7;
+        if (now_fixed && enter_equality(w, r)) return -1;
+    }
+    w->reuse_ind = 0;                          /* d changed */
+    return 0;
+}
+
+/* One DAQP solve of the node QP; returns DAQP's exit flag.  settings_variant -1: from
+ * the last solve's workspace (hot_switch; a warm set-up where it cannot), 0: warm (the
+ * saved flags warm), 1 and 2: afresh. */
 static int daqp_node(tree *t, const int *warm, int settings_variant) {
     DAQPResult out;
-    int flag;
+    int flag, hot = settings_variant < 0;
+    t->ws_is = -1;
+    t->resumed_now = 0;
     memset(&out, 0, sizeof(out));
     out.x = t->xq;
     out.lam = t->lam;
     daqp_default_settings(&t->settings);
     t->settings.eq_reduction = DAQP_EQ_REDUCTION_OFF;
     if (settings_variant == 1) t->settings.pivot_tol = 1e-6;
-    if (t->p->fresh || settings_variant > 0 || !t->ready) {
+    if (hot) settings_variant = 0;
+    if (hot && t->hot_ok && t->ready && !t->p->fresh && hot_switch(t) == 0) {
+        t->resumed_now = 1;
+    } else if (t->p->fresh || settings_variant > 0 || !t->ready) {
+        t->hot_ok = 0;
         if (t->ready) {
             t->work.settings = NULL;
             free_daqp_workspace(&t->work);
@@ -642,11 +726,15 @@ static int daqp_node(tree *t, const int *warm, int settings_variant) {
         t->ready = 1;
     } else {
         node_data(t, warm);
+        t->hot_ok = 0;
         flag = daqp_update_ldp(DAQP_UPDATE_d | DAQP_UPDATE_sense, &t->work, &t->qp);
         if (flag < 0) return flag;
     }
+    t->hot_ok = 0;
     daqp_solve(&out, &t->work);
     t->res->iterations += out.iter;
+    t->hot_ok = out.exitflag == 1 && t->work.sing_ind == DAQP_EMPTY_IND &&
+                !(t->work.state & (DAQP_STATE_PENDING | DAQP_STATE_UNCONSTRAINED));
     return out.exitflag;
 }
 
@@ -807,23 +895,25 @@ done:
 
 /* Solve the node QP (t->nlo/nhi) with a certificate: QP_OPTIMAL (x in t->xq, its proven
  * lower bound, and whether the KKT check certifies x itself), QP_INFEASIBLE (proved) or
- * QP_FAILED.  Attempts: the persistent workspace warm-started from the parent's working
- * set; DAQP set up afresh (cold); afresh with a larger pivoting tolerance (cycling). */
+ * QP_FAILED.  Attempts: (hot) the parent's DAQP state continued (hot_switch); the
+ * persistent workspace warm-started from the parent's working set; DAQP set up afresh
+ * (cold); afresh with a larger pivoting tolerance (cycling). */
 static int node_qp(tree *t, const int *warm, double *lower, double *cost, int *certified,
-                   int allow_lv) {
+                   int allow_lv, int hot) {
     int attempt, flag, have = 0;
     t->claimed = 0;
     double keep_lower = -INFINITY, keep_cost = INFINITY;
     t->res->nodes++;
-    for (attempt = 0; attempt < 3; attempt++) {
+    for (attempt = hot ? -1 : 0; attempt < 3; attempt++) {
         double primal, low, c;
-        flag = daqp_node(t, attempt == 0 ? warm : NULL, attempt);
+        flag = daqp_node(t, attempt <= 0 ? warm : NULL, attempt);
         if (flag == 1 || flag == 2 || flag == 4) {
             kkt(t, t->xq, t->lam, &primal, &low, &c);
             if (primal <= FEAS_TOL && (c - low) / (1.0 + fabs(c)) <= GAP_TOL) {
                 *lower = low;
                 *cost = c;
                 *certified = 1;
+                t->res->resumed += t->resumed_now;
                 return QP_OPTIMAL;
             }
             if (!have || low > keep_lower) {  /* a valid bound even so (see kkt) */
@@ -835,7 +925,7 @@ static int node_qp(tree *t, const int *warm, double *lower, double *cost, int *c
             continue;
         }
         if (flag == -1) {
-            if (farkas_from_daqp(t)) return QP_INFEASIBLE;
+            if (farkas_from_daqp(t)) { t->res->resumed += t->resumed_now; return QP_INFEASIBLE; }
             t->claimed = 1;
             if (!allow_lv) break;
             if (farkas_least_violation(t)) { t->res->farkas_lv++; return QP_INFEASIBLE; }
@@ -847,6 +937,105 @@ static int node_qp(tree *t, const int *warm, double *lower, double *cost, int *c
     *cost = keep_cost;
     *certified = 0;
     return QP_OPTIMAL;
+}
+
+/* ------------------------------------------------------------- DAQP snapshots */
+/* The DAQP state a node's solve left (working set, multipliers, LDL factors, constraint
+ * states, and the binaries' bounds and d), kept per depth while the node's children are
+ * open, so that every child, not only the first, continues from its parent's state
+ * (hot_switch) instead of forming its working set again.  A depth's snapshot belongs
+ * to the last node of that depth that pushed children: by the depth-first order every
+ * open entry of depth d + 1 is a child of that node. */
+static int snapshots_ready(tree *t) {
+    int depths = t->ng + 1, k1 = t->nf + 1, mt = t->nf + t->mr;
+    t->snap_cap = k1;
+    t->snap_ok = take(t, depths, sizeof(int));
+    t->snap_k = take(t, depths, sizeof(int));
+    t->snap_ws = malloc((size_t)depths * k1 * sizeof(int));
+    t->snap_sense = malloc((size_t)depths * mt * sizeof(int));
+    t->snap_ld = malloc((size_t)depths * (2 * k1 + (size_t)k1 * (k1 + 1) / 2) * sizeof(double));
+    t->snap_b = malloc((size_t)depths * 4 * (t->nfb + 1) * sizeof(double));
+    t->ws_is = -1;
+    if (!t->snap_ok || !t->snap_k || !t->snap_ws || !t->snap_sense || !t->snap_ld ||
+        !t->snap_b) return -3;
+    return 0;
+}
+
+static void snapshots_free(tree *t) {
+    free(t->snap_ws); free(t->snap_sense); free(t->snap_ld); free(t->snap_b);
+    t->snap_ws = t->snap_sense = NULL;
+    t->snap_ld = t->snap_b = NULL;
+}
+
+static double *snap_lam(tree *t, int d) {
+    int k1 = t->snap_cap;
+    return t->snap_ld + (size_t)d * (2 * k1 + (size_t)k1 * (k1 + 1) / 2);
+}
+
+/* Keep the state of the node just solved at depth d (its children come next). */
+static void snapshot(tree *t, int d) {
+    DAQPWorkspace *w = &t->work;
+    int k = w->n_active, mt = t->nf + t->mr, j, nb1 = t->nfb + 1;
+    double *lam, *b;
+    if (t->p->fresh || t->p->warm_only || t->snap_state < 0) return;
+    if (t->snap_state == 0) {                   /* first use in this solve */
+        t->snap_state = snapshots_ready(t) ? -1 : 1;
+        if (t->snap_state < 0) {                /* no memory: every node warm */
+            snapshots_free(t);
+            t->snap_ok = NULL;
+            return;
+        }
+    }
+    t->snap_ok[d] = 0;
+    if (!t->hot_ok || k > t->nf) return;
+    lam = snap_lam(t, d);
+    b = t->snap_b + (size_t)d * 4 * nb1;
+    memcpy(t->snap_ws + (size_t)d * t->snap_cap, w->WS, (size_t)k * sizeof(int));
+    memcpy(lam, w->lam, (size_t)k * sizeof(double));
+    memcpy(lam + t->snap_cap, w->D, (size_t)k * sizeof(double));
+    memcpy(lam + 2 * t->snap_cap, w->L, (size_t)k * (k + 1) / 2 * sizeof(double));
+    memcpy(t->snap_sense + (size_t)d * mt, w->sense, (size_t)mt * sizeof(int));
+    for (j = 0; j < t->nfb; j++) {
+        int r = t->fb_red[j];
+        b[j] = t->bl[r];
+        b[nb1 + j] = t->bu[r];
+        b[2 * nb1 + j] = w->dlower[r];
+        b[3 * nb1 + j] = w->dupper[r];
+    }
+    t->snap_k[d] = k;
+    t->snap_ok[d] = 1;
+    t->ws_is = d;
+}
+
+/* Put the parent's state (depth d) back into DAQP's workspace for one of its children;
+ * returns 1 (the child's QP continues from it), or 0 (no snapshot: a warm set-up). */
+static int resume(tree *t, int d) {
+    DAQPWorkspace *w = &t->work;
+    int k, mt = t->nf + t->mr, j, nb1 = t->nfb + 1;
+    const double *lam, *b;
+    if (!t->snap_ok || !t->snap_ok[d] || !t->ready) return 0;
+    if (t->ws_is == d) return t->hot_ok;   /* the workspace is the parent's, unchanged */
+    k = t->snap_k[d];
+    lam = snap_lam(t, d);
+    b = t->snap_b + (size_t)d * 4 * nb1;
+    memcpy(w->WS, t->snap_ws + (size_t)d * t->snap_cap, (size_t)k * sizeof(int));
+    memcpy(w->lam, lam, (size_t)k * sizeof(double));
+    memcpy(w->D, lam + t->snap_cap, (size_t)k * sizeof(double));
+    memcpy(w->L, lam + 2 * t->snap_cap, (size_t)k * (k + 1) / 2 * sizeof(double));
+    memcpy(w->sense, t->snap_sense + (size_t)d * mt, (size_t)mt * sizeof(int));
+    for (j = 0; j < t->nfb; j++) {
+        int r = t->fb_red[j];
+        t->bl[r] = b[j];
+        t->bu[r] = b[nb1 + j];
+        w->dlower[r] = b[2 * nb1 + j];
+        w->dupper[r] = b[3 * nb1 + j];
+    }
+    w->n_active = k;
+    w->sing_ind = DAQP_EMPTY_IND;
+    w->reuse_ind = 0;
+    t->hot_ok = 1;
+    t->ws_is = d;
+    return 1;
 }
 
 /* ------------------------------------------------------------------- the search */
@@ -982,7 +1171,7 @@ static void warm_leaf(tree *t) {
     }
     if (!ok) return;
     for (j = 0; j < t->nfb; j++) t->nlo[j] = t->nhi[j] = rint(w[t->fb_k[j]]);
-    if (node_qp(t, NULL, &lower, &cost, &certified, 0) == QP_OPTIMAL && certified)
+    if (node_qp(t, NULL, &lower, &cost, &certified, 0, resume(t, 0)) == QP_OPTIMAL && certified)
         offer(t, cost, lower);
 }
 
@@ -1060,7 +1249,7 @@ static int search(tree *t) {
     /* the root */
     set_path(t, path, 0);
     if ((limit = limit_reached(t))) return limit;
-    st = node_qp(t, root_warm(t), &lower, &cost, &certified, 0);
+    st = node_qp(t, root_warm(t), &lower, &cost, &certified, 0, 0);
     if (st == QP_FAILED && t->claimed) {  /* the root: DAQP's claim, for HiGHS to confirm */
         t->res->detail = HMPC_CLAIM_ROOT;
         return HMPC_INFEASIBLE;
@@ -1073,6 +1262,7 @@ static int search(tree *t) {
     {   /* children bounds from the root's point, then the warm start's leaf */
         int j;
         for (j = 0; j < mt; j++) t->ws[j] = t->ready ? t->work.sense[j] & 3 : 0;
+        snapshot(t, 0);
         push_children(t, stack, &top, 0, lower);
     }
     if (t->p->warm) {
@@ -1085,7 +1275,8 @@ static int search(tree *t) {
         path[e.depth - 1] = e.pat;
         set_path(t, path, e.depth);
         if ((limit = limit_reached(t))) return limit;
-        st = node_qp(t, t->ws + (size_t)(e.depth - 1) * mt, &lower, &cost, &certified, 1);
+        st = node_qp(t, t->ws + (size_t)(e.depth - 1) * mt, &lower, &cost, &certified, 1,
+                     resume(t, e.depth - 1));
         if (st == QP_FAILED) return HMPC_UNRESOLVED;
         if (st == QP_INFEASIBLE) { t->res->pruned_infeasible++; continue; }
         if (lower >= margin(t)) { t->res->pruned_bound++; continue; }
@@ -1099,6 +1290,7 @@ static int search(tree *t) {
             for (j = 0; j < mt; j++)
                 t->ws[(size_t)e.depth * mt + j] = t->ready ? t->work.sense[j] & 3 : 0;
         }
+        snapshot(t, e.depth);
         push_children(t, stack, &top, e.depth, lower);
     }
     return t->have_inc ? HMPC_OPTIMAL : HMPC_INFEASIBLE;

@@ -49,6 +49,9 @@ typedef struct {
     int tighten;            /* 1: the tightened relaxation; 0: curvature eps on binaries */
     int fresh;              /* 1: DAQP set up afresh for every QP (reference path) */
     const int *row_ids;     /* m ids naming each row across calls (warm start), or NULL */
+    int warm_only;          /* 1: every node's working set formed again from its parent's
+                             * (the path before version 5; reference for tests); 0: a
+                             * child continues from its parent's DAQP state */
 } hmpc_problem;
 
 typedef struct {
@@ -61,6 +64,8 @@ typedef struct {
     int farkas_lv;          /* of which from a least-violation QP */
     int incumbents;         /* certified leaves that improved the incumbent */
     int iterations;         /* DAQP iterations in all */
+    int resumed;            /* node QPs answered from their parent's DAQP state (kept
+                             * working set and factors, the branched binaries switched) */
     double cost;            /* J(x) of the original problem */
     double lower_bound;     /* proven lower bound of the incumbent's pattern QP */
     double leaf_gap;        /* (cost - lower_bound) / (1 + |cost|) */
