@@ -43,6 +43,7 @@
 #define MAX_CHILDREN 64         /* bnb.MAX_CHILDREN */
 #define TIGHTEN_FRACTION 0.9    /* of the largest admissible shift */
 #define BIG 1e30                /* DAQP's infinity */
+#define SNAPSHOT_BYTES ((size_t)64 << 20)   /* kept DAQP states per solve, at most */
 #define VERSION 5
 
 #define QP_OPTIMAL 0
@@ -156,8 +157,10 @@ typedef struct {
                              * QP with the binaries' bounds in bu/bl (hot_switch) */
     int ws_is;              /* the workspace is the snapshot of this depth (-1: none) */
     int snap_state;         /* snapshots: 0 not yet allocated, 1 ready, -1 no memory */
-    int snap_cap, *snap_ok, *snap_k, *snap_ws, *snap_sense;   /* see snapshot() */
-    double *snap_ld, *snap_b;
+    int snap_cap, *snap_ok, *snap_k, *snap_ws;   /* see snapshot(): per depth, the flags,
+                             * sizes, and the working set and constraint states */
+    double **snap_ld;       /* per depth: multipliers, D, L, the binaries' bounds and d */
+    size_t *snap_len, snap_bytes;
     double *bu, *bl, *xq, *xkeep, *lam;
     int *sense, *sense0;
     /* search */
@@ -945,31 +948,45 @@ static int node_qp(tree *t, const int *warm, double *lower, double *cost, int *c
  * open, so that every child, not only the first, continues from its parent's state
  * (hot_switch) instead of forming its working set again.  A depth's snapshot belongs
  * to the last node of that depth that pushed children: by the depth-first order every
- * open entry of depth d + 1 is a child of that node. */
+ * open entry of depth d + 1 is a child of that node.  The factors take k(k+1)/2 numbers
+ * a depth for k active constraints, grown as needed, SNAPSHOT_BYTES in all per solve;
+ * a depth beyond that budget is not kept (its children are warm-started). */
 static int snapshots_ready(tree *t) {
     int depths = t->ng + 1, k1 = t->nf + 1, mt = t->nf + t->mr;
     t->snap_cap = k1;
     t->snap_ok = take(t, depths, sizeof(int));
     t->snap_k = take(t, depths, sizeof(int));
-    t->snap_ws = malloc((size_t)depths * k1 * sizeof(int));
-    t->snap_sense = malloc((size_t)depths * mt * sizeof(int));
-    t->snap_ld = malloc((size_t)depths * (2 * k1 + (size_t)k1 * (k1 + 1) / 2) * sizeof(double));
-    t->snap_b = malloc((size_t)depths * 4 * (t->nfb + 1) * sizeof(double));
+    t->snap_ld = take(t, depths, sizeof(double *));
+    t->snap_len = take(t, depths, sizeof(size_t));
+    t->snap_ws = malloc((size_t)depths * (k1 + mt) * sizeof(int));
     t->ws_is = -1;
-    if (!t->snap_ok || !t->snap_k || !t->snap_ws || !t->snap_sense || !t->snap_ld ||
-        !t->snap_b) return -3;
+    if (!t->snap_ok || !t->snap_k || !t->snap_ld || !t->snap_len || !t->snap_ws) return -3;
     return 0;
 }
 
 static void snapshots_free(tree *t) {
-    free(t->snap_ws); free(t->snap_sense); free(t->snap_ld); free(t->snap_b);
-    t->snap_ws = t->snap_sense = NULL;
-    t->snap_ld = t->snap_b = NULL;
+    int d;
+    if (t->snap_ld)
+        for (d = 0; d <= t->ng; d++) free(t->snap_ld[d]);
+    free(t->snap_ws);
+    t->snap_ws = NULL;
+    t->snap_ld = NULL;
 }
 
-static double *snap_lam(tree *t, int d) {
-    int k1 = t->snap_cap;
-    return t->snap_ld + (size_t)d * (2 * k1 + (size_t)k1 * (k1 + 1) / 2);
+/* The block of depth d for k active constraints (multipliers, D, L, the binaries'
+ * bounds and d), grown as needed within SNAPSHOT_BYTES in all; NULL beyond. */
+static double *snap_block(tree *t, int d, int k) {
+    size_t need = 2 * (size_t)k + (size_t)k * (k + 1) / 2 + 4 * ((size_t)t->nfb + 1);
+    double *blk;
+    if (need <= t->snap_len[d]) return t->snap_ld[d];
+    if (t->snap_bytes + (need - t->snap_len[d]) * sizeof(double) > SNAPSHOT_BYTES)
+        return NULL;
+    blk = realloc(t->snap_ld[d], need * sizeof(double));
+    if (!blk) return NULL;
+    t->snap_bytes += (need - t->snap_len[d]) * sizeof(double);
+    t->snap_ld[d] = blk;
+    t->snap_len[d] = need;
+    return blk;
 }
 
 /* Keep the state of the node just solved at depth d (its children come next). */
@@ -977,6 +994,7 @@ static void snapshot(tree *t, int d) {
     DAQPWorkspace *w = &t->work;
     int k = w->n_active, mt = t->nf + t->mr, j, nb1 = t->nfb + 1;
     double *lam, *b;
+    int *ints;
     if (t->p->fresh || t->p->warm_only || t->snap_state < 0) return;
     if (t->snap_state == 0) {                   /* first use in this solve */
         t->snap_state = snapshots_ready(t) ? -1 : 1;
@@ -987,14 +1005,14 @@ static void snapshot(tree *t, int d) {
         }
     }
     t->snap_ok[d] = 0;
-    if (!t->hot_ok || k > t->nf) return;
-    lam = snap_lam(t, d);
-    b = t->snap_b + (size_t)d * 4 * nb1;
-    memcpy(t->snap_ws + (size_t)d * t->snap_cap, w->WS, (size_t)k * sizeof(int));
+    if (!t->hot_ok || k > t->nf || !(lam = snap_block(t, d, k))) return;
+    b = lam + 2 * (size_t)k + (size_t)k * (k + 1) / 2;
+    ints = t->snap_ws + (size_t)d * (t->snap_cap + mt);
+    memcpy(ints, w->WS, (size_t)k * sizeof(int));
+    memcpy(ints + t->snap_cap, w->sense, (size_t)mt * sizeof(int));
     memcpy(lam, w->lam, (size_t)k * sizeof(double));
-    memcpy(lam + t->snap_cap, w->D, (size_t)k * sizeof(double));
-    memcpy(lam + 2 * t->snap_cap, w->L, (size_t)k * (k + 1) / 2 * sizeof(double));
-    memcpy(t->snap_sense + (size_t)d * mt, w->sense, (size_t)mt * sizeof(int));
+    memcpy(lam + k, w->D, (size_t)k * sizeof(double));
+    memcpy(lam + 2 * k, w->L, (size_t)k * (k + 1) / 2 * sizeof(double));
     for (j = 0; j < t->nfb; j++) {
         int r = t->fb_red[j];
         b[j] = t->bl[r];
@@ -1013,16 +1031,18 @@ static int resume(tree *t, int d) {
     DAQPWorkspace *w = &t->work;
     int k, mt = t->nf + t->mr, j, nb1 = t->nfb + 1;
     const double *lam, *b;
+    const int *ints;
     if (!t->snap_ok || !t->snap_ok[d] || !t->ready) return 0;
     if (t->ws_is == d) return t->hot_ok;   /* the workspace is the parent's, unchanged */
     k = t->snap_k[d];
-    lam = snap_lam(t, d);
-    b = t->snap_b + (size_t)d * 4 * nb1;
-    memcpy(w->WS, t->snap_ws + (size_t)d * t->snap_cap, (size_t)k * sizeof(int));
+    lam = t->snap_ld[d];
+    b = lam + 2 * (size_t)k + (size_t)k * (k + 1) / 2;
+    ints = t->snap_ws + (size_t)d * (t->snap_cap + mt);
+    memcpy(w->WS, ints, (size_t)k * sizeof(int));
+    memcpy(w->sense, ints + t->snap_cap, (size_t)mt * sizeof(int));
     memcpy(w->lam, lam, (size_t)k * sizeof(double));
-    memcpy(w->D, lam + t->snap_cap, (size_t)k * sizeof(double));
-    memcpy(w->L, lam + 2 * t->snap_cap, (size_t)k * (k + 1) / 2 * sizeof(double));
-    memcpy(w->sense, t->snap_sense + (size_t)d * mt, (size_t)mt * sizeof(int));
+    memcpy(w->D, lam + k, (size_t)k * sizeof(double));
+    memcpy(w->L, lam + 2 * k, (size_t)k * (k + 1) / 2 * sizeof(double));
     for (j = 0; j < t->nfb; j++) {
         int r = t->fb_red[j];
         t->bl[r] = b[j];
