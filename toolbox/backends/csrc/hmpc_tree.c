@@ -898,18 +898,21 @@ done:
 
 /* Solve the node QP (t->nlo/nhi) with a certificate: QP_OPTIMAL (x in t->xq, its proven
  * lower bound, and whether the KKT check certifies x itself), QP_INFEASIBLE (proved) or
- * QP_FAILED.  Attempts: (hot) the parent's DAQP state continued (hot_switch); the
- * persistent workspace warm-started from the parent's working set; DAQP set up afresh
- * (cold); afresh with a larger pivoting tolerance (cycling). */
+ * QP_FAILED.  Attempts: (hot) the parent's DAQP state continued (hot_switch; where it
+ * cannot, this is the warm attempt); the persistent workspace warm-started from the
+ * parent's working set; DAQP set up afresh (cold); afresh with a larger pivoting
+ * tolerance (cycling).  The least-violation QP, which depends on the node only, runs
+ * at most once. */
 static int node_qp(tree *t, const int *warm, double *lower, double *cost, int *certified,
                    int allow_lv, int hot) {
-    int attempt, flag, have = 0;
+    int attempt, flag, have = 0, lv_done = 0;
     t->claimed = 0;
     double keep_lower = -INFINITY, keep_cost = INFINITY;
     t->res->nodes++;
     for (attempt = hot ? -1 : 0; attempt < 3; attempt++) {
         double primal, low, c;
         flag = daqp_node(t, attempt <= 0 ? warm : NULL, attempt);
+        if (attempt < 0 && !t->resumed_now) attempt = 0;  /* it was the warm attempt */
         if (flag == 1 || flag == 2 || flag == 4) {
             kkt(t, t->xq, t->lam, &primal, &low, &c);
             if (primal <= FEAS_TOL && (c - low) / (1.0 + fabs(c)) <= GAP_TOL) {
@@ -931,6 +934,8 @@ static int node_qp(tree *t, const int *warm, double *lower, double *cost, int *c
             if (farkas_from_daqp(t)) { t->res->resumed += t->resumed_now; return QP_INFEASIBLE; }
             t->claimed = 1;
             if (!allow_lv) break;
+            if (lv_done) continue;      /* the least-violation QP depends on the node only */
+            lv_done = 1;
             if (farkas_least_violation(t)) { t->res->farkas_lv++; return QP_INFEASIBLE; }
         }
     }
