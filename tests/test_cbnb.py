@@ -134,9 +134,11 @@ def test_resumed_nodes_equal_warm_set_ups(recorded):
     """A node QP continued from its parent's DAQP state (the working set, multipliers and
     LDL factors kept per depth; the branched binaries entered as equalities) gives what
     forming every node's working set again from its parent's gives (``warm_only``), and
-    on the recorded steps every QP below a root is answered that way.  Sabotage: resume()
-    puts back the snapshot's D but not its L (the resumed QPs fail their KKT checks and
-    are solved again warm): the count fails, seen."""
+    on the recorded steps every QP below a root is answered that way.  Sabotages, each
+    seen failing the count (the resumed QPs fail their KKT checks and are solved again
+    warm, so the answers alone cannot tell): resume() puts back the snapshot's D but not
+    its L; hot_switch() flips the sign of the upper bound's change in d; enter_equality()
+    refuses every singular entry (117 of 161 resumed)."""
     main, recovery = recorded
     below, resumed = 0, 0
     for q in main + recovery:
