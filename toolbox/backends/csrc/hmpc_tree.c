@@ -656,46 +656,41 @@ static int enter_equality(DAQPWorkspace *w, int r) {
     return -1;
 }
 
-/* Continue DAQP from the workspace of its last solve (working set, factorization) for
- * the node bounds nlo/nhi of the free binaries, as DAQP's own branch and bound does for
- * a child: a binary fixed anew enters the working set as an equality, a released one
- * leaves it, a fixed one moved to another value changes only its d.  The other
- * constraints stay in the working set with their multipliers (dual feasible), so DAQP
- * starts from the last node's optimal working set instead of forming it again.
- * Returns 0, or -1 when the workspace must be formed again (it may be half changed:
- * the caller then sets it up from node_data). */
+/* Continue DAQP from the state of the node's parent (put back by resume(): working set,
+ * factorization) for the node bounds nlo/nhi of the free binaries, as DAQP's own branch
+ * and bound does for a child: each binary the node fixes enters the working set as an
+ * equality, its d moved to the fixed value.  The other constraints stay in the working
+ * set with their multipliers (dual feasible), so DAQP starts from the parent's optimal
+ * working set instead of forming it again.  A node differs from its parent only by
+ * binaries fixed anew; any other difference returns -1, as does a failed entry (the
+ * workspace may then be half changed: the caller sets it up again from node_data). */
 static int hot_switch(tree *t) {
     DAQPWorkspace *w = &t->work;
     int j;
     for (j = 0; j < t->nfb; j++) {
-        int r = t->fb_red[j], pos, was_fixed, now_fixed;
-        double lo = t->nlo[j], hi = t->nhi[j], s;
-        if (lo == t->bl[r] && hi == t->bu[r]) continue;
-        was_fixed = t->bl[r] == t->bu[r];
-        now_fixed = lo == hi;
-        if (was_fixed && (w->sense[r] & 5) != 5) return -1;   /* dropped as implied */
+        int r = t->fb_red[j], pos;
+        double v = t->nlo[j], s;
+        if (v == t->bl[r] && t->nhi[j] == t->bu[r]) continue;
+        if (v != t->nhi[j] || t->bl[r] == t->bu[r]) return -1;   /* not fixed anew */
         s = w->scaling ? w->scaling[r] : 1.0;
-        w->dupper[r] += (hi - t->bu[r]) * s;
-        w->dlower[r] += (lo - t->bl[r]) * s;
-        t->bu[r] = hi;
-        t->bl[r] = lo;
-        if (was_fixed && now_fixed) continue;  /* the equality stays, at its new value */
-        if (w->sense[r] & 1) {
+        w->dupper[r] += (v - t->bu[r]) * s;
+        w->dlower[r] += (v - t->bl[r]) * s;
+        t->bu[r] = t->bl[r] = v;
+        if (w->sense[r] & 1) {              /* at one of its bounds in the parent */
             for (pos = 0; pos < w->n_active && w->WS[pos] != r; pos++) {}
             if (pos == w->n_active) return -1;
             daqp_remove_constraint(w, pos);
             if (w->sing_ind != DAQP_EMPTY_IND) return -1;
         }
-        w->sense[r] &= ~7;
-        if (now_fixed && enter_equality(w, r)) return -1;
+        if (enter_equality(w, r)) return -1;
     }
     w->reuse_ind = 0;                          /* d changed */
     return 0;
 }
 
 /* One DAQP solve of the node QP; returns DAQP's exit flag.  settings_variant -1: from
- * the last solve's workspace (hot_switch; a warm set-up where it cannot), 0: warm (the
- * saved flags warm), 1 and 2: afresh. */
+ * the parent's state in the workspace (resume, hot_switch; a warm set-up where it
+ * cannot), 0: warm (the saved flags warm), 1 and 2: afresh. */
 static int daqp_node(tree *t, const int *warm, int settings_variant) {
     DAQPResult out;
     int flag, hot = settings_variant < 0;
