@@ -157,6 +157,34 @@ def test_a_suboptimal_continuous_part_is_polished():
     assert fixed.certificate.primal_residual <= 1e-9 < q.violation(fake.x)
 
 
+@pytest.mark.parametrize("backend", ["cbnb", "bnb"])
+def test_a_leaf_certificate_at_an_infeasible_point_is_refuted(backend):
+    """A point handed over with a leaf certificate (the backend's own KKT check, as cbnb
+    and bnb give) is not taken on that word when the point violates a row: the registry
+    reads cbnb's residual measured in C, or measures bnb's point, and an exact search's
+    answer becomes a solver error, never a silent point.  (A sabotage of cbnb's tree that
+    drops the primal test of a root answered from the last working set gave points with
+    residuals up to 3.6e-3 and cost 8.0 for a true 12.06; the tree's own test was then the
+    only guard.)  The same certificate on the right point stands."""
+    from toolbox.solution import Certificate
+
+    q = _bm("condensed").miqp([1.0, 0.0])
+    good = solve(q, "bnb")
+    x = good.x.copy()
+    x[q.continuous] += 0.1
+    assert q.violation(x) > 1e-3
+    for point, wrong in ((x, True), (good.x, False)):
+        cert = Certificate(q.violation(point), 0.0, 0.0, "a search", "its leaf's KKT check")
+        claim = Solution(Status.OPTIMAL, cost=q.objective(point), x=point, backend=backend,
+                         message="claimed", certificate=cert)
+        out = certify(q, claim)
+        if wrong:
+            assert out.status is Status.SOLVER_ERROR, out
+            assert "the certificate does not hold" in out.message
+        else:
+            assert out.status is Status.OPTIMAL and out.cost == pytest.approx(good.cost)
+
+
 def test_daqp_hands_over_when_its_search_fails(monkeypatch):
     """DAQP cycling: the toolbox's bnb answers under daqp's name, saying why."""
     monkeypatch.setattr(daqp_backend, "_branch_and_bound",

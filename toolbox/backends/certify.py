@@ -33,7 +33,7 @@ from ..miqp import MIQP
 from ..solution import Certificate, Solution, Status
 from ._solution import evolve
 from .common import PatternQP, binary_bounds, round_binaries
-from .qp import violation
+from .qp import FEAS_TOL, violation
 
 #: Backends whose search is exact by construction over certified QPs.
 EXACT_SEARCH = {
@@ -93,6 +93,12 @@ def certify(miqp: MIQP, sol: Solution, *, exact=None) -> Solution:
 MEASURED_RESIDUALS = frozenset({"cbnb"})
 
 
+#: The largest residual of a point whose leaf certificate the registry takes: ten times
+#: the QPs' feasibility tolerance (:data:`~.qp.FEAS_TOL`), above what rounding the
+#: binaries to 0/1 adds to a certified leaf.  A larger one refutes the certificate.
+LEAF_PRIMAL_TOL = 10.0 * FEAS_TOL
+
+
 def _certify_point(miqp: MIQP, sol: Solution, search: str, exact) -> Solution:
     given = sol.certificate
     x = sol.x
@@ -100,9 +106,13 @@ def _certify_point(miqp: MIQP, sol: Solution, search: str, exact) -> Solution:
     if given is not None and math.isfinite(given.leaf_gap):
         if sol.backend in MEASURED_RESIDUALS and math.isfinite(given.primal_residual) \
                 and math.isfinite(given.integrality):
-            return sol if given.search else evolve(
-                sol, certificate=evolve(given, search=search))
+            if given.primal_residual <= LEAF_PRIMAL_TOL:
+                return sol if given.search else evolve(
+                    sol, certificate=evolve(given, search=search))
+            return _refuted_leaf(miqp, sol, exact, given.primal_residual)
         primal, integ = residuals(miqp, x)
+        if primal > LEAF_PRIMAL_TOL:
+            return _refuted_leaf(miqp, sol, exact, primal)
         return evolve(sol, certificate=evolve(given, primal_residual=primal,
                                               integrality=integ,
                                               search=given.search or search))
@@ -126,6 +136,14 @@ def _certify_point(miqp: MIQP, sol: Solution, search: str, exact) -> Solution:
     primal, integ = residuals(miqp, point)
     cert = Certificate(primal, integ, leaf.kkt.gap, search, evidence)
     return replace(sol, x=point, cost=cost, modes=miqp.modes(point), certificate=cert)
+
+
+def _refuted_leaf(miqp: MIQP, sol: Solution, exact, primal: float) -> Solution:
+    """A point handed over with a leaf certificate that its residual refutes: a wrong
+    answer (an exact search's is a solver error, see :func:`_corrected`)."""
+    return _corrected(miqp, sol, exact, f"{sol.backend} claimed {sol.status.value} with a "
+                      f"leaf certificate at a point of residual {primal:.2g} (above "
+                      f"{LEAF_PRIMAL_TOL:g}): the certificate does not hold")
 
 
 def _certify_infeasible(miqp: MIQP, sol: Solution, search: str, exact) -> Solution:
