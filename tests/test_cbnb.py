@@ -154,6 +154,37 @@ def test_resumed_nodes_equal_warm_set_ups(recorded):
     assert resumed >= 0.95 * below, (resumed, below)
 
 
+def test_root_from_the_last_working_set_equals_daqps_root(recorded):
+    """The root QP solved directly on the last root's working set (a controller's memory)
+    and taken where its KKT check certifies it and it is integral, against DAQP's root
+    (``root_daqp``): the same statuses, optima (1e-9), points, modes and QP counts over
+    the recorded steps in order, and most optimal steps answered that way (where it is
+    not taken, DAQP's root runs as before: both occur here).  Sabotages, each seen
+    failing: the KKT check's primal test dropped (a working set that has lost a row
+    gives an infeasible point, and a wrong optimum); the pivots' swaps left out of the
+    multipliers' solve (the count: the checks refuse every vertex); the memory's
+    root_answered never set (the count: nothing is tried)."""
+    from toolbox.backends.cbnb import Memory
+
+    main, _ = recorded
+    mem, ref = Memory(), Memory()
+    optimal, predicted = 0, 0
+    for q in main:
+        a = solve(q, "cbnb", memory=mem)
+        taken = bool(mem.call.result.predicted)
+        b = solve(q, "cbnb", memory=ref, root_daqp=True)
+        assert not ref.call.result.predicted
+        assert same_answer(a, b, 1e-9), (a, b)
+        assert a.nodes == b.nodes
+        if a.ok:
+            optimal += 1
+            predicted += taken
+            assert np.array_equal(a.modes, b.modes)
+            assert np.abs(a.x - b.x).max() <= 1e-9 * (1.0 + np.abs(b.x).max())
+    assert optimal >= 100
+    assert 0.5 * optimal <= predicted < optimal, (predicted, optimal)
+
+
 def test_memory_and_tightening_never_change_the_answer(recorded):
     from toolbox.backends.cbnb import Memory
 

@@ -23,6 +23,13 @@ proves:
 * the answer is a leaf whose KKT check proves it optimal for its pattern within
   ``GAP_TOL``.
 
+With a controller's ``memory``, the root QP is first solved directly on the last
+root's working set (its bounds fix variables, its rows become equalities: an LU
+factorization at a vertex, else a Schur complement), without DAQP's set-up, after a
+solve whose root relaxation was the answer; the point is taken only when the same KKT
+check certifies it and it is integral, else DAQP solves the root as before
+(``root_daqp=True`` always does, the reference in the tests).
+
 The relaxation is tighter than ``bnb``'s: the curvature of the binaries moves into the
 linear term as far as the Hessian stays positive definite (``x^2 = x`` at 0 and 1, and
 ``x^2 <= x`` on [0, 1]), so the cost is unchanged at every 0/1 point and every relaxation
@@ -61,7 +68,7 @@ SEARCH = ("the toolbox's stage-wise branch and bound in C over DAQP QPs, every p
 #: Certificate evidence of an infeasibility proved by the tree itself.
 PROVED_INFEASIBLE = "proved infeasible by the compiled tree"
 
-OPTIONS = ("tighten", "fresh", "warm_only", "memory")
+OPTIONS = ("tighten", "fresh", "warm_only", "root_daqp", "memory")
 
 
 def is_available() -> tuple[bool, str]:
@@ -149,11 +156,13 @@ class _Call:
             else None
 
     def run(self, node_limit: int | None, time_limit: float | None, tighten: bool,
-            fresh: bool, memory: int | None, warm_only: bool = False) -> _native.Result:
+            fresh: bool, memory: int | None, warm_only: bool = False,
+            root_daqp: bool = False) -> _native.Result:
         p = self.problem
         p.node_limit = 0 if node_limit is None else int(node_limit)
         p.time_limit = 0.0 if time_limit is None else float(time_limit)
         p.tighten, p.fresh, p.warm_only = bool(tighten), bool(fresh), bool(warm_only)
+        p.root_daqp = bool(root_daqp)
         _native.library().hmpc_tree_solve(self.p_ref, self.r_ref, memory)
         self.keep = []
         return self.result
@@ -190,7 +199,7 @@ class Memory:
 def solve(miqp: MIQP, *, time_limit: float | None = None,
           warm_start: np.ndarray | None = None, node_limit: int | None = None,
           tighten: bool = True, fresh: bool = False, warm_only: bool = False,
-          memory: Memory | None = None, **options) -> Solution:
+          root_daqp: bool = False, memory: Memory | None = None, **options) -> Solution:
     """Solve ``miqp`` exactly with the compiled stage-wise branch and bound.
 
     Parameters
@@ -214,6 +223,12 @@ def solve(miqp: MIQP, *, time_limit: float | None = None,
     warm_only : bool
         Form every node's working set again from its parent's final one instead of
         continuing from the parent's DAQP state (the path before the resumed nodes).
+    root_daqp : bool
+        Solve the root QP with DAQP always.  By default, with a ``memory`` that holds
+        the last root's working set, the root QP is first solved directly with that
+        working set's constraints as equalities (no DAQP set-up) and taken when the KKT
+        check certifies it and its binaries are integral, as DAQP's answer would be;
+        anything else goes to DAQP as before.
     memory : Memory, optional
         Carried from the previous solve of a controller (warm start of the root).
 
@@ -234,7 +249,7 @@ def solve(miqp: MIQP, *, time_limit: float | None = None,
     call = memory.call if memory is not None else _Call()
     call.load(miqp, warm_start)
     res = call.run(node_limit, time_limit, tighten, fresh,
-                   memory.pointer if memory is not None else None, warm_only)
+                   memory.pointer if memory is not None else None, warm_only, root_daqp)
     return _answer(miqp, call, res, time_limit, warm_start, node_limit)
 
 
@@ -269,7 +284,8 @@ def _answer(miqp: MIQP, call: _Call, res, time_limit, warm_start, node_limit) ->
 def _counts(res) -> str:
     return (f"compiled tree; pruned: {res.pruned_parent} on the parent's bound, "
             f"{res.pruned_bound} on their own, {res.pruned_infeasible} infeasible; "
-            f"{res.resumed} QPs resumed from the parent's state")
+            f"{res.resumed} QPs resumed from the parent's state"
+            + ("; the root from the last working set" if res.predicted else ""))
 
 
 #: How a leaf's certificate was established (its proven gap is ``leaf_gap``).

@@ -44,7 +44,7 @@
 #define TIGHTEN_FRACTION 0.9    /* of the largest admissible shift */
 #define BIG 1e30                /* DAQP's infinity */
 #define SNAPSHOT_BYTES ((size_t)64 << 20)   /* kept DAQP states per solve, at most */
-#define VERSION 5
+#define VERSION 6
 
 #define QP_OPTIMAL 0
 #define QP_INFEASIBLE 1
@@ -72,13 +72,25 @@ static double violation(double v, double lo, double hi) {
 
 static double clip(double v) { return v > BIG ? BIG : (v < -BIG ? -BIG : v); }
 
+/* sum a[i] b[i] in four interleaved sums (the chains of one sum bound a dot product) */
+static double dot4(const double *a, const double *b, int n) {
+    double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
+    int i = 0;
+    for (; i + 4 <= n; i += 4) {
+        s0 += a[i] * b[i]; s1 += a[i + 1] * b[i + 1];
+        s2 += a[i + 2] * b[i + 2]; s3 += a[i + 3] * b[i + 3];
+    }
+    for (; i < n; i++) s0 += a[i] * b[i];
+    return (s0 + s1) + (s2 + s3);
+}
+
 /* Cholesky factor L (lower, row-major) of S - shift I; returns 0 if not positive definite */
 static int cholesky(const double *S, int n, double shift, double *L) {
-    int i, j, k;
+    int i, j;
     for (i = 0; i < n; i++) {
         for (j = 0; j <= i; j++) {
-            double s = S[(size_t)i * n + j] - (i == j ? shift : 0.0);
-            for (k = 0; k < j; k++) s -= L[(size_t)i * n + k] * L[(size_t)j * n + k];
+            double s = S[(size_t)i * n + j] - (i == j ? shift : 0.0)
+                       - dot4(L + (size_t)i * n, L + (size_t)j * n, j);
             if (i == j) {
                 if (!(s > 0.0)) return 0;
                 L[(size_t)i * n + i] = sqrt(s);
@@ -110,6 +122,8 @@ struct hmpc_tree_memory {
     int *fb_red;
     int nws, cap_ws;                  /* the last root's working set */
     int *ws_row, *ws_id, *ws_lower;   /* row (1) or bound (0), row id or variable, side */
+    int root_answered;                /* the last root's relaxation was the answer
+                                       * (certified and integral): predicted_root is tried */
 };
 
 hmpc_tree_memory *hmpc_tree_memory_new(void) {
@@ -173,13 +187,13 @@ typedef struct {
     /* scratch */
     double *r, *tmp, *y;
     /* allocations */
-    void *blocks[64];
+    void *blocks[128];
     int nblocks;
 } tree;
 
 static void *take(tree *t, size_t count, size_t size) {
     void *p;
-    if (t->nblocks >= 64) return NULL;
+    if (t->nblocks >= 128) return NULL;
     p = calloc(count ? count : 1, size);
     if (p) t->blocks[t->nblocks++] = p;
     return p;
@@ -942,6 +956,211 @@ static int node_qp(tree *t, const int *warm, double *lower, double *cost, int *c
     return QP_OPTIMAL;
 }
 
+/* ------------------------------------------------- the root from the last working set */
+/* z = L^-1 a (forward substitution; L lower, row-major, n x n) */
+static void lower_solve(const double *L, int n, const double *a, double *z) {
+    int i;
+    for (i = 0; i < n; i++) z[i] = (a[i] - dot4(L + (size_t)i * n, z, i)) / L[(size_t)i * n + i];
+}
+
+/* PA = LU of the square A (n x n, row-major, overwritten: L unit lower, U upper; piv
+ * the row swaps); returns 0 when a pivot is below 1e-12 of A's largest entry. */
+static int lu_factor(double *A, int n, int *piv) {
+    int i, j, k;
+    double big = 0.0;
+    for (i = 0; i < n * n; i++) if (fabs(A[i]) > big) big = fabs(A[i]);
+    for (k = 0; k < n; k++) {
+        int p = k;
+        double v = fabs(A[(size_t)k * n + k]);
+        for (i = k + 1; i < n; i++)
+            if (fabs(A[(size_t)i * n + k]) > v) { v = fabs(A[(size_t)i * n + k]); p = i; }
+        if (!(v > 1e-12 * big)) return 0;
+        piv[k] = p;
+        if (p != k)
+            for (j = 0; j < n; j++) {
+                double tmp = A[(size_t)k * n + j];
+                A[(size_t)k * n + j] = A[(size_t)p * n + j];
+                A[(size_t)p * n + j] = tmp;
+            }
+        for (i = k + 1; i < n; i++) {
+            double l = A[(size_t)i * n + k] /= A[(size_t)k * n + k];
+            for (j = k + 1; j < n; j++) A[(size_t)i * n + j] -= l * A[(size_t)k * n + j];
+        }
+    }
+    return 1;
+}
+
+/* b := A^-1 b from lu_factor's factors */
+static void lu_solve(const double *LU, int n, const int *piv, double *b) {
+    int i, k;
+    for (k = 0; k < n; k++) if (piv[k] != k) { double v = b[k]; b[k] = b[piv[k]]; b[piv[k]] = v; }
+    for (i = 0; i < n; i++) b[i] -= dot4(LU + (size_t)i * n, b, i);
+    for (i = n - 1; i >= 0; i--)
+        b[i] = (b[i] - dot4(LU + (size_t)i * n + i + 1, b + i + 1, n - i - 1)) /
+               LU[(size_t)i * n + i];
+}
+
+/* c := A^-T c from lu_factor's factors (A' = U' L' P) */
+static void lu_solve_transposed(const double *LU, int n, const int *piv, double *c) {
+    int i, j, k;
+    for (i = 0; i < n; i++) {
+        double s = c[i];
+        for (j = 0; j < i; j++) s -= LU[(size_t)j * n + i] * c[j];
+        c[i] = s / LU[(size_t)i * n + i];
+    }
+    for (i = n - 1; i >= 0; i--) {
+        double s = c[i];
+        for (j = i + 1; j < n; j++) s -= LU[(size_t)j * n + i] * c[j];
+        c[i] = s;
+    }
+    for (k = n - 1; k >= 0; k--) if (piv[k] != k) { double v = c[k]; c[k] = c[piv[k]]; c[piv[k]] = v; }
+}
+
+/* The working set's bounds and rows (predicted_root): the variables its bounds fix
+ * (their values in t->xq), the others (F, np) and its rows (Wr, nr: constraint
+ * indices), and each row's right side less its fixed variables (bw).  Returns 0 when a
+ * bound in the set is infinite. */
+typedef struct { int np, nr, *F, *Wr; double *bw; } working_set;
+
+static int split_working_set(tree *t, working_set *s) {
+    int nf = t->nf, mt = nf + t->mr, i, k;
+    s->np = s->nr = 0;
+    for (i = 0; i < nf; i++) {
+        if (t->sense[i] & 1) {
+            double b = (t->sense[i] & 2) ? t->bl[i] : t->bu[i];
+            if (fabs(b) >= BIG) return 0;
+            t->xq[i] = b;
+        } else {
+            s->F[s->np++] = i;
+        }
+    }
+    for (i = nf; i < mt; i++) if (t->sense[i] & 1) s->Wr[s->nr++] = i;
+    for (k = 0; k < s->nr && s->nr <= s->np; k++) {
+        int c = s->Wr[k];
+        const double *a = t->Ar + (size_t)(c - nf) * nf;
+        double b = (t->sense[c] & 2) ? t->bl[c] : t->bu[c];
+        if (fabs(b) >= BIG) return 0;
+        for (i = 0; i < nf; i++) if (t->sense[i] & 1) b -= a[i] * t->xq[i];
+        s->bw[k] = b;
+    }
+    return 1;
+}
+
+/* A vertex (as many rows as free variables): A_F x_F = bw, then the rows' multipliers
+ * from stationarity on F, A_F' lam = -(Hp x + fp)_F, into lw.  scratch: np * np. */
+static int vertex_point(tree *t, const working_set *s, double *scratch, int *piv,
+                        double *lw) {
+    int nf = t->nf, np = s->np, i, k;
+    double *AF = scratch;
+    for (k = 0; k < np; k++) {
+        const double *a = t->Ar + (size_t)(s->Wr[k] - nf) * nf;
+        for (i = 0; i < np; i++) AF[(size_t)k * np + i] = a[s->F[i]];
+    }
+    if (!lu_factor(AF, np, piv)) return 0;
+    memcpy(lw, s->bw, (size_t)np * sizeof(double));
+    lu_solve(AF, np, piv, lw);
+    for (i = 0; i < np; i++) t->xq[s->F[i]] = lw[i];
+    for (i = 0; i < np; i++)
+        lw[i] = -(dot4(t->Hp + (size_t)s->F[i] * nf, t->xq, nf) + t->fp[s->F[i]]);
+    lu_solve_transposed(AF, np, piv, lw);
+    return 1;
+}
+
+/* Fewer rows than free variables: x_F = -H_FF^-1 (g_F + A_F' lam), g_F = fp_F + H_FB x_B,
+ * lam from the Schur complement A_F H_FF^-1 A_F' lam = -(bw + A_F H_FF^-1 g_F), into lw.
+ * scratch: np (2 np + nr + 2) + 2 nr^2. */
+static int schur_point(tree *t, const working_set *s, double *scratch, double *lw) {
+    int nf = t->nf, np = s->np, nr = s->nr, i, j, k;
+    double *HF = scratch, *L = HF + (size_t)np * np, *Z = L + (size_t)np * np;
+    double *g = Z + (size_t)nr * np, *aF = g + np, *S = aF + np, *R = S + (size_t)nr * nr;
+    for (j = 0; j < np; j++) {      /* H_FF, g_F */
+        const double *h = t->Hp + (size_t)s->F[j] * nf;
+        double v = t->fp[s->F[j]];
+        for (i = 0; i < np; i++) HF[(size_t)j * np + i] = h[s->F[i]];
+        for (i = 0; i < nf; i++) if (t->sense[i] & 1) v += h[i] * t->xq[i];
+        g[j] = v;
+    }
+    if (!cholesky(HF, np, 0.0, L)) return 0;
+    lower_solve(L, np, g, g);                       /* g := u = L^-1 g_F */
+    for (k = 0; k < nr; k++) {      /* z_k = L^-1 a_F, rhs -(bw + z_k'u) */
+        const double *a = t->Ar + (size_t)(s->Wr[k] - nf) * nf;
+        for (i = 0; i < np; i++) aF[i] = a[s->F[i]];
+        lower_solve(L, np, aF, Z + (size_t)k * np);
+        lw[k] = -(s->bw[k] + dot4(Z + (size_t)k * np, g, np));
+    }
+    for (k = 0; k < nr; k++)
+        for (j = 0; j <= k; j++)
+            S[(size_t)k * nr + j] = S[(size_t)j * nr + k] =
+                dot4(Z + (size_t)k * np, Z + (size_t)j * np, np);
+    if (nr > 0) {
+        if (!cholesky(S, nr, 0.0, R)) return 0;     /* dependent rows */
+        lower_solve(R, nr, lw, lw);                 /* R R' lam = rhs */
+        for (k = nr - 1; k >= 0; k--) {
+            double v = lw[k];
+            for (j = k + 1; j < nr; j++) v -= R[(size_t)j * nr + k] * lw[j];
+            lw[k] = v / R[(size_t)k * nr + k];
+        }
+    }
+    for (j = 0; j < np; j++) {                      /* w = -(u + Z' lam) */
+        double v = g[j];
+        for (k = 0; k < nr; k++) v += Z[(size_t)k * np + j] * lw[k];
+        g[j] = -v;
+    }
+    for (j = np - 1; j >= 0; j--) {                 /* x_F = L^-T w */
+        double v = g[j];
+        for (i = j + 1; i < np; i++) v -= L[(size_t)i * np + j] * t->xq[s->F[i]];
+        t->xq[s->F[j]] = v / L[(size_t)j * np + j];
+    }
+    return 1;
+}
+
+/* The root QP answered from the last root's working set (warm: its flags, root_warm),
+ * without DAQP.  The working set's bounds fix their variables; on the others (F) the
+ * QP with the working set's rows (and the node's own equalities) as equalities is
+ * solved directly (a vertex by an LU factorization of its rows, else through the Schur
+ * complement of H_FF), the bounds' multipliers follow from stationarity.  The answer is
+ * accepted only as node_qp accepts DAQP's: the multipliers' signs, then the KKT check
+ * (primal feasible within FEAS_TOL, gap to its proven lower bound within GAP_TOL).
+ * From the same working set DAQP's warm start verifies the same point in one
+ * iteration, after forming M = A R^-1 and adding the working set one constraint at a
+ * time.  Returns 1 (certified: x in t->xq, the multipliers in t->lam, the node's data
+ * in bu/bl/sense) or 0 (the working set is not the optimal one, or is dependent: the
+ * caller solves the root with DAQP). */
+static int predicted_root(tree *t, const int *warm, double *lower, double *cost) {
+    int nf = t->nf, mt = nf + t->mr, i, k, ok, *ints;
+    double *scratch, *lw, primal;
+    working_set s;
+    node_data(t, warm);
+    ints = take(t, (size_t)mt + nf + 1, sizeof(int));  /* F, Wr, the pivots */
+    s.bw = take(t, (size_t)2 * nf + 2, sizeof(double)); /* bw, then lw (nr <= np <= nf) */
+    if (!ints || !s.bw || nf == 0) return 0;
+    s.F = ints;
+    s.Wr = ints + nf;
+    lw = s.bw + nf + 1;
+    if (!split_working_set(t, &s) || s.nr > s.np) return 0;
+    scratch = take(t, (size_t)s.np * (2 * s.np + s.nr + 2) + (size_t)2 * s.nr * s.nr + 1,
+                   sizeof(double));
+    if (!scratch) return 0;
+    ok = s.nr == s.np ? vertex_point(t, &s, scratch, ints + mt, lw)
+                      : schur_point(t, &s, scratch, lw);
+    if (!ok) return 0;
+    for (i = 0; i < mt; i++) t->lam[i] = 0.0;
+    for (k = 0; k < s.nr; k++) t->lam[s.Wr[k]] = lw[k];
+    for (i = 0; i < nf; i++) {      /* the bounds': -(Hp x + fp + A_W' lam)_i */
+        double v;
+        if (!(t->sense[i] & 1)) continue;
+        v = dot4(t->Hp + (size_t)i * nf, t->xq, nf) + t->fp[i];
+        for (k = 0; k < s.nr; k++) v += t->Ar[(size_t)(s.Wr[k] - nf) * nf + i] * lw[k];
+        t->lam[i] = -v;
+    }
+    for (i = 0; i < mt; i++) {      /* the signs: upper >= 0, lower <= 0, equalities any */
+        if (!(t->sense[i] & 1) || t->bl[i] == t->bu[i]) continue;
+        if ((t->sense[i] & 2) ? t->lam[i] > 0.0 : t->lam[i] < 0.0) return 0;
+    }
+    kkt(t, t->xq, t->lam, &primal, lower, cost);
+    return primal <= FEAS_TOL && (*cost - *lower) / (1.0 + fabs(*cost)) <= GAP_TOL;
+}
+
 /* ------------------------------------------------------------- DAQP snapshots */
 /* The DAQP state a node's solve left (working set, multipliers, LDL factors, constraint
  * states, and the binaries' bounds and d), kept per depth while the node's children are
@@ -1222,12 +1441,13 @@ static const int *root_warm(tree *t) {
     return flags;
 }
 
-/* Keep the root's final working set (mutable constraints) in the memory. */
-static void remember_root(tree *t) {
+/* Keep the root's final working set (its mutable constraints: sense, DAQP's or that of
+ * predicted_root) in the memory. */
+static void remember_root(tree *t, const int *sense) {
     hmpc_tree_memory *mem = t->mem;
     const int *ids = t->p->row_ids;
     int mt = t->nf + t->mr, i, k = 0;
-    if (!mem || !t->ready) return;
+    if (!mem) return;
     mem->nws = 0;
     if (!grow((void **)&mem->ws_row, &mem->cap_ws, mt, sizeof(int))) return;
     {
@@ -1239,7 +1459,7 @@ static void remember_root(tree *t) {
         mem->cap_ws = cap;
     }
     for (i = 0; i < mt; i++) {
-        int sn = t->work.sense[i];
+        int sn = sense[i];
         if (!(sn & 1) || (sn & 4)) continue;
         mem->ws_row[k] = i >= t->nf;
         mem->ws_id[k] = i >= t->nf ? (ids ? ids[t->rows[i - t->nf]] : t->rows[i - t->nf])
@@ -1269,12 +1489,26 @@ static int search(tree *t) {
     /* the root */
     set_path(t, path, 0);
     if ((limit = limit_reached(t))) return limit;
-    st = node_qp(t, root_warm(t), &lower, &cost, &certified, 0, 0);
+    {
+        const int *warm = root_warm(t);
+        if (warm && t->mem->root_answered && !t->p->root_daqp && !t->p->fresh &&
+            predicted_root(t, warm, &lower, &cost) && integral(t, t->xq)) {
+            /* the last root's working set, verified, and integral: the answer */
+            t->res->nodes++;
+            t->res->predicted = 1;
+            remember_root(t, t->sense);
+            offer(t, cost, lower);
+            return HMPC_OPTIMAL;
+        }
+        st = node_qp(t, warm, &lower, &cost, &certified, 0, 0);
+        if (t->mem)
+            t->mem->root_answered = st == QP_OPTIMAL && certified && integral(t, t->xq);
+    }
     if (st == QP_FAILED && t->claimed) {  /* the root: DAQP's claim, for HiGHS to confirm */
         t->res->detail = HMPC_CLAIM_ROOT;
         return HMPC_INFEASIBLE;
     }
-    if (st == QP_OPTIMAL) remember_root(t);
+    if (st == QP_OPTIMAL && t->ready) remember_root(t, t->work.sense);
     if (st == QP_FAILED) return HMPC_UNRESOLVED;
     if (st == QP_INFEASIBLE) { t->res->pruned_infeasible++; return HMPC_INFEASIBLE; }
     if (certified && integral(t, t->xq)) { offer(t, cost, lower); return HMPC_OPTIMAL; }

@@ -52,6 +52,10 @@ typedef struct {
     int warm_only;          /* 1: every node's working set formed again from its parent's
                              * (the path before version 5; reference for tests); 0: a
                              * child continues from its parent's DAQP state */
+    int root_daqp;          /* 1: the root QP always by DAQP (reference for tests; the
+                             * path before version 6); 0: first from the last root's
+                             * working set (memory), solved directly and KKT-checked,
+                             * taken when certified and integral */
 } hmpc_problem;
 
 typedef struct {
@@ -66,6 +70,8 @@ typedef struct {
     int iterations;         /* DAQP iterations in all */
     int resumed;            /* node QPs answered from their parent's DAQP state (kept
                              * working set and factors, the branched binaries switched) */
+    int predicted;          /* 1: the root QP was answered from the last root's working
+                             * set, without DAQP (see root_daqp) */
     double cost;            /* J(x) of the original problem */
     double lower_bound;     /* proven lower bound of the incumbent's pattern QP */
     double leaf_gap;        /* (cost - lower_bound) / (1 + |cost|) */
