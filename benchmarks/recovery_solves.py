@@ -48,16 +48,24 @@ def record(mpc, tag: str, out: list, shapes: dict) -> None:
     mpc.step = step
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--horizon", type=int, default=20)
-    ap.add_argument("--t-max", type=float, default=6.0)
+def loop_arguments(doc: str, horizon: int, t_max: float) -> argparse.ArgumentParser:
+    """The arguments of the benchmarks that record one closed loop of the manipulator
+    (this one, resumed_nodes.py, predicted_root.py): its horizon, length, scenario,
+    robot and controller settings."""
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
+    ap.add_argument("--horizon", type=int, default=horizon)
+    ap.add_argument("--t-max", type=float, default=t_max)
     ap.add_argument("--scenario", default="paper")
     ap.add_argument("--robot", default="yumi_left")
-    ap.add_argument("--default-path", action="store_true",
-                    help="the default backend and Python data instead of the fast path")
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                     help="a controller setting, as hmpc sweep --set (e.g. stagewise_swept=true)")
+    return ap
+
+
+def main() -> None:
+    ap = loop_arguments(__doc__, 20, 6.0)
+    ap.add_argument("--default-path", action="store_true",
+                    help="the default backend and Python data instead of the fast path")
     args = ap.parse_args()
     logging.disable(logging.WARNING)
     opts = {} if args.default_path else {"backend": "cbnb", "compiled": True}

@@ -24,13 +24,13 @@ load is printed before and after).
 
 from __future__ import annotations
 
-import argparse
 import collections
 import logging
 import os
 import time
 
 import numpy as np
+from recovery_solves import loop_arguments
 
 from problems.manipulator import ControllerConfig, HybridController
 from problems.manipulator.study import run
@@ -77,14 +77,8 @@ def tree_solve(q, node_limit: int, warm_only: bool) -> tuple:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--horizon", type=int, default=10)
-    ap.add_argument("--t-max", type=float, default=20.0)
-    ap.add_argument("--scenario", default="paper")
-    ap.add_argument("--robot", default="yumi_left")
+    ap = loop_arguments(__doc__, 10, 20.0)
     ap.add_argument("--repeats", type=int, default=2)
-    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                    help="a controller setting, as hmpc sweep --set")
     args = ap.parse_args()
     logging.disable(logging.WARNING)
     cfg = ControllerConfig(N=args.horizon, backend="cbnb", compiled=True).with_(
