@@ -185,6 +185,43 @@ def test_root_from_the_last_working_set_equals_daqps_root(recorded):
     assert 0.5 * optimal <= predicted < optimal, (predicted, optimal)
 
 
+def _cutoff_counts(q: MIQP, cutoff: bool) -> tuple[int, int, int, int]:
+    """(QPs, pruned on their own bound, of which stopped at the cutoff, DAQP iterations)."""
+    from toolbox.backends import cbnb
+
+    call = cbnb._Call()
+    call.load(q, None)
+    res = call.run(None, None, True, False, None, False, False, cutoff)
+    return int(res.nodes), int(res.pruned_bound), int(res.cut_off), int(res.iterations)
+
+
+def test_node_qps_stopped_at_the_incumbent_give_the_same_tree(recorded):
+    """A node QP stopped once DAQP's bound reaches the incumbent's (its dual feasible
+    iterate's bound proved by the KKT check) against every QP solved to its end
+    (``cutoff=False``): the same statuses, optima (1e-9) and modes, the same trees (QPs,
+    nodes pruned on their own bound), and on the recorded steps many of those prunes
+    made at the cutoff, with fewer DAQP iterations.  Sabotages, each seen failing (the
+    trees): the cutoff 1 below the incumbent's margin; the stopped iterate reported as
+    DAQP's optimum; the cutoff without DAQP's offset 0.5 ||v||^2 and the KKT check's
+    acceptance dropped.  (The offset dropped alone does not fail: the check refuses the
+    stops it cannot prove and those nodes are solved to their end.)"""
+    main, recovery = recorded
+    stopped, iterations, iterations_ref = 0, 0, 0
+    for q in main + recovery:
+        a, b = solve(q, "cbnb"), solve(q, "cbnb", cutoff=False)
+        assert same_answer(a, b, 1e-9), (a, b)
+        if a.ok:
+            assert np.array_equal(a.modes, b.modes)
+        nodes, pruned, cut, it = _cutoff_counts(q, True)
+        ref = _cutoff_counts(q, False)
+        assert (nodes, pruned) == ref[:2] and ref[2] == 0
+        stopped += cut
+        iterations += it
+        iterations_ref += ref[3]
+    assert stopped >= 20, stopped
+    assert iterations < iterations_ref
+
+
 def test_memory_and_tightening_never_change_the_answer(recorded):
     from toolbox.backends.cbnb import Memory
 
@@ -268,7 +305,8 @@ def test_random_convex_fresh_memory_and_loose_agree(convex_cases):
     for seed, q in convex_cases:
         a = solve(q, "cbnb", memory=mem)
         for opts in ({"fresh": True}, {"tighten": False}, {"fresh": True, "tighten": False},
-                     {"warm_only": True}, {"warm_only": True, "tighten": False}):
+                     {"warm_only": True}, {"warm_only": True, "tighten": False},
+                     {"cutoff": False}):
             assert same_answer(a, solve(q, "cbnb", **opts), 1e-9), (seed, opts)
 
 

@@ -28,7 +28,10 @@ root's working set (its bounds fix variables, its rows become equalities: an LU
 factorization at a vertex, else a Schur complement), without DAQP's set-up, after a
 solve whose root relaxation was the answer; the point is taken only when the same KKT
 check certifies it and it is integral, else DAQP solves the root as before
-(``root_daqp=True`` always does, the reference in the tests).
+(``root_daqp=True`` always does, the reference in the tests).  Once there is an
+incumbent, a node QP stops as soon as DAQP's bound (its dual feasible iterate's) reaches
+the incumbent's pruning margin, and the node is pruned when the KKT check of that
+iterate proves the bound; otherwise it is solved to its end (``cutoff=False`` always).
 
 The relaxation is tighter than ``bnb``'s: the curvature of the binaries moves into the
 linear term as far as the Hessian stays positive definite (``x^2 = x`` at 0 and 1, and
@@ -68,7 +71,7 @@ SEARCH = ("the toolbox's stage-wise branch and bound in C over DAQP QPs, every p
 #: Certificate evidence of an infeasibility proved by the tree itself.
 PROVED_INFEASIBLE = "proved infeasible by the compiled tree"
 
-OPTIONS = ("tighten", "fresh", "warm_only", "root_daqp", "memory")
+OPTIONS = ("tighten", "fresh", "warm_only", "root_daqp", "cutoff", "memory")
 
 
 def is_available() -> tuple[bool, str]:
@@ -157,12 +160,12 @@ class _Call:
 
     def run(self, node_limit: int | None, time_limit: float | None, tighten: bool,
             fresh: bool, memory: int | None, warm_only: bool = False,
-            root_daqp: bool = False) -> _native.Result:
+            root_daqp: bool = False, cutoff: bool = True) -> _native.Result:
         p = self.problem
         p.node_limit = 0 if node_limit is None else int(node_limit)
         p.time_limit = 0.0 if time_limit is None else float(time_limit)
         p.tighten, p.fresh, p.warm_only = bool(tighten), bool(fresh), bool(warm_only)
-        p.root_daqp = bool(root_daqp)
+        p.root_daqp, p.no_cutoff = bool(root_daqp), not cutoff
         _native.library().hmpc_tree_solve(self.p_ref, self.r_ref, memory)
         self.keep = []
         return self.result
@@ -199,7 +202,8 @@ class Memory:
 def solve(miqp: MIQP, *, time_limit: float | None = None,
           warm_start: np.ndarray | None = None, node_limit: int | None = None,
           tighten: bool = True, fresh: bool = False, warm_only: bool = False,
-          root_daqp: bool = False, memory: Memory | None = None, **options) -> Solution:
+          root_daqp: bool = False, cutoff: bool = True, memory: Memory | None = None,
+          **options) -> Solution:
     """Solve ``miqp`` exactly with the compiled stage-wise branch and bound.
 
     Parameters
@@ -229,6 +233,10 @@ def solve(miqp: MIQP, *, time_limit: float | None = None,
         working set's constraints as equalities (no DAQP set-up) and taken when the KKT
         check certifies it and its binaries are integral, as DAQP's answer would be;
         anything else goes to DAQP as before.
+    cutoff : bool
+        Stop a node QP once DAQP's bound reaches the incumbent's (its dual feasible
+        iterate, whose bound the KKT check proves, prunes the node); False solves every
+        node QP to its end.  The same tree either way.
     memory : Memory, optional
         Carried from the previous solve of a controller (warm start of the root).
 
@@ -249,7 +257,8 @@ def solve(miqp: MIQP, *, time_limit: float | None = None,
     call = memory.call if memory is not None else _Call()
     call.load(miqp, warm_start)
     res = call.run(node_limit, time_limit, tighten, fresh,
-                   memory.pointer if memory is not None else None, warm_only, root_daqp)
+                   memory.pointer if memory is not None else None, warm_only, root_daqp,
+                   cutoff)
     return _answer(miqp, call, res, time_limit, warm_start, node_limit)
 
 
@@ -284,7 +293,8 @@ def _answer(miqp: MIQP, call: _Call, res, time_limit, warm_start, node_limit) ->
 def _counts(res) -> str:
     return (f"compiled tree; pruned: {res.pruned_parent} on the parent's bound, "
             f"{res.pruned_bound} on their own, {res.pruned_infeasible} infeasible; "
-            f"{res.resumed} QPs resumed from the parent's state"
+            f"{res.resumed} QPs resumed from the parent's state, {res.cut_off} stopped "
+            "at the incumbent's bound"
             + ("; the root from the last working set" if res.predicted else ""))
 
 

@@ -26,7 +26,7 @@ from ..errors import BackendNotInstalledError
 CSRC = Path(__file__).with_name("csrc")
 SOURCES = ("hmpc_tree.c", "hmpc_tree.h", "hmpc_presolve.c")
 #: The interface version the Python side is written for (``hmpc_tree_version()``).
-VERSION = 6
+VERSION = 7
 #: DAQP compiled as its Python package is (its setup.py), EXIT_OPTIMAL for old sources.
 DAQP_FLAGS = ("-O3", "-fPIC", "-fassociative-math", "-fno-signed-zeros",
               "-fno-trapping-math", "-DEXIT_OPTIMAL=1", "-w")
@@ -48,7 +48,7 @@ class Problem(ctypes.Structure):
                 ("node_limit", ctypes.c_int), ("time_limit", ctypes.c_double),
                 ("tighten", ctypes.c_int), ("fresh", ctypes.c_int),
                 ("row_ids", ctypes.c_void_p), ("warm_only", ctypes.c_int),
-                ("root_daqp", ctypes.c_int)]
+                ("root_daqp", ctypes.c_int), ("no_cutoff", ctypes.c_int)]
 
 
 class Result(ctypes.Structure):
@@ -57,7 +57,7 @@ class Result(ctypes.Structure):
     _fields_ = [(name, ctypes.c_int) for name in (
         "status", "detail", "aux", "has_point", "nodes", "pruned_bound", "pruned_parent",
         "pruned_infeasible", "farkas_lv", "incumbents", "iterations", "resumed",
-        "predicted")] + \
+        "predicted", "cut_off")] + \
         [(name, ctypes.c_double) for name in (
             "cost", "lower_bound", "leaf_gap", "primal", "integrality", "theta")] + \
         [("x", ctypes.c_void_p)]

@@ -44,11 +44,12 @@
 #define TIGHTEN_FRACTION 0.9    /* of the largest admissible shift */
 #define BIG 1e30                /* DAQP's infinity */
 #define SNAPSHOT_BYTES ((size_t)64 << 20)   /* kept DAQP states per solve, at most */
-#define VERSION 6
+#define VERSION 7
 
 #define QP_OPTIMAL 0
 #define QP_INFEASIBLE 1
 #define QP_FAILED 2
+#define CUTOFF_EXIT 100         /* daqp_node: DAQP stopped at the cutoff (t->cutoff) */
 
 int hmpc_tree_version(void) { return VERSION; }
 
@@ -183,6 +184,8 @@ typedef struct {
     double *inc_x, inc_cost, inc_lower;
     int have_inc;
     int claimed;            /* the last node QP: DAQP said infeasible, no proof found */
+    double cutoff;          /* the node QP may stop once DAQP's bound reaches it: the
+                             * incumbent's pruning margin (INFINITY: none) */
     double t_end;
     /* scratch */
     double *r, *tmp, *y;
@@ -743,8 +746,26 @@ static int daqp_node(tree *t, const int *warm, int settings_variant) {
         if (flag < 0) return flag;
     }
     t->hot_ok = 0;
+    if (isfinite(t->cutoff) && t->work.v) {
+        /* DAQP's cost is J = 0.5 fval - 0.5 ||v||^2 (v = R^-T f) and the node's is cr + J;
+         * DAQP stops when its dual feasible iterate's fval exceeds 2 fval_bound */
+        double c = 0.0;
+        int i;
+        for (i = 0; i < t->nf; i++) c += 0.5 * t->work.v[i] * t->work.v[i];
+        t->settings.fval_bound = t->cutoff - t->cr + c;
+    }
     daqp_solve(&out, &t->work);
     t->res->iterations += out.iter;
+    if (out.exitflag == DAQP_EXIT_INFEASIBLE && isfinite(t->cutoff) &&
+        t->work.sing_ind == DAQP_EMPTY_IND && t->work.fval > 2.0 * t->settings.fval_bound) {
+        /* stopped at the cutoff: the dual feasible iterate (its x minimizes the
+         * Lagrangian of its multipliers), packaged as DAQP packages an answer, for the
+         * KKT check to prove its bound (node_qp) */
+        ldp2qp_solution(&t->work);
+        out.exitflag = 1;
+        daqp_extract_result(&out, &t->work);
+        return CUTOFF_EXIT;
+    }
     t->hot_ok = out.exitflag == 1 && t->work.sing_ind == DAQP_EMPTY_IND &&
                 !(t->work.state & (DAQP_STATE_PENDING | DAQP_STATE_UNCONSTRAINED));
     return out.exitflag;
@@ -922,6 +943,19 @@ static int node_qp(tree *t, const int *warm, double *lower, double *cost, int *c
         double primal, low, c;
         flag = daqp_node(t, attempt <= 0 ? warm : NULL, attempt);
         if (attempt < 0 && !t->resumed_now) attempt = 0;  /* it was the warm attempt */
+        if (flag == CUTOFF_EXIT) {      /* its bound, if the KKT check proves it */
+            kkt(t, t->xq, t->lam, &primal, &low, &c);
+            if (low >= t->cutoff) {
+                *lower = low;
+                *cost = c;
+                *certified = 0;
+                t->res->resumed += t->resumed_now;
+                t->res->cut_off++;
+                return QP_OPTIMAL;
+            }
+            t->cutoff = INFINITY;       /* not proved: this node is solved to the end */
+            continue;
+        }
         if (flag == 1 || flag == 2 || flag == 4) {
             kkt(t, t->xq, t->lam, &primal, &low, &c);
             if (primal <= FEAS_TOL && (c - low) / (1.0 + fabs(c)) <= GAP_TOL) {
@@ -1529,8 +1563,10 @@ static int search(tree *t) {
         path[e.depth - 1] = e.pat;
         set_path(t, path, e.depth);
         if ((limit = limit_reached(t))) return limit;
+        t->cutoff = t->p->no_cutoff ? INFINITY : margin(t);
         st = node_qp(t, t->ws + (size_t)(e.depth - 1) * mt, &lower, &cost, &certified, 1,
                      resume(t, e.depth - 1));
+        t->cutoff = INFINITY;
         if (st == QP_FAILED) return HMPC_UNRESOLVED;
         if (st == QP_INFEASIBLE) { t->res->pruned_infeasible++; continue; }
         if (lower >= margin(t)) { t->res->pruned_bound++; continue; }
@@ -1609,6 +1645,7 @@ int hmpc_tree_solve(const hmpc_problem *prob, hmpc_result *res, hmpc_tree_memory
     t.m = prob->m;
     t.nb = prob->nb;
     t.t_end = prob->time_limit > 0.0 ? now_s() + prob->time_limit : INFINITY;
+    t.cutoff = INFINITY;
     t.lo = take(&t, t.nb + 1, sizeof(double));
     t.hi = take(&t, t.nb + 1, sizeof(double));
     t.kind = take(&t, t.n + 1, sizeof(int));

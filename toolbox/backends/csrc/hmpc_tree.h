@@ -56,6 +56,10 @@ typedef struct {
                              * path before version 6); 0: first from the last root's
                              * working set (memory), solved directly and KKT-checked,
                              * taken when certified and integral */
+    int no_cutoff;          /* 1: every node QP solved to its end (reference for tests;
+                             * the path before version 7); 0: a node QP stops once DAQP's
+                             * bound reaches the incumbent's, pruned if the KKT check of
+                             * its iterate proves that bound */
 } hmpc_problem;
 
 typedef struct {
@@ -72,6 +76,8 @@ typedef struct {
                              * working set and factors, the branched binaries switched) */
     int predicted;          /* 1: the root QP was answered from the last root's working
                              * set, without DAQP (see root_daqp) */
+    int cut_off;            /* node QPs stopped at the incumbent's bound and pruned
+                             * (see no_cutoff) */
     double cost;            /* J(x) of the original problem */
     double lower_bound;     /* proven lower bound of the incumbent's pattern QP */
     double leaf_gap;        /* (cost - lower_bound) / (1 + |cost|) */
