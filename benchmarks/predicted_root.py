@@ -1,8 +1,10 @@
 """The compiled tree's root from the last working set, against DAQP's root
-(``root_daqp``), on the MIQPs of one closed loop replayed in order, in the same run.
+(``root_daqp``), on the MIQPs of one closed loop replayed in order, in the same run;
+with ``--reference cutoff``, its node QPs stopped at the incumbent's bound against
+node QPs solved to their end (``cutoff=False``).
 
     python benchmarks/predicted_root.py [--horizon 5] [--t-max 30] [--scenario paper]
-        [--robot yumi_left] [--repeats 2] [--set NAME=VALUE ...]
+        [--robot yumi_left] [--repeats 2] [--reference root|cutoff] [--set NAME=VALUE ...]
 
 Runs the hybrid controller on the fast path (cbnb over the compiled data) with the
 settings given and records every MIQP its two problems solve, as solved (the state,
@@ -69,18 +71,20 @@ def recorded_steps(cfg: ControllerConfig, robot: str, scenario: str, t_max: floa
 
 
 def tree_solve(call: cbnb._Call, q, warm, memory: cbnb.Memory, node_limit: int,
-               root_daqp: bool) -> tuple:
-    """(status, cost, QPs, predicted, s) of one compiled-tree solve with ``memory``."""
+               reference: str, way: int) -> tuple:
+    """(status, cost, QPs, predicted, s) of one compiled-tree solve with ``memory``; way
+    1 is the reference (DAQP's root, or every node QP solved to its end)."""
     call.load(q, warm)
+    root_daqp, cutoff = bool(way) and reference == "root", not (way and reference == "cutoff")
     t0 = time.perf_counter()
-    res = call.run(node_limit, None, True, False, memory.pointer, False, root_daqp)
+    res = call.run(node_limit, None, True, False, memory.pointer, False, root_daqp, cutoff)
     dt = time.perf_counter() - t0
     return int(res.status), float(res.cost), int(res.nodes), int(res.predicted), dt
 
 
-def replay(steps: list, node_limit: int, repeats: int) -> tuple[dict, dict]:
+def replay(steps: list, node_limit: int, repeats: int, reference: str) -> tuple[dict, dict]:
     """Every step both ways, in order, one memory per problem and way: the first
-    repeat's results and every repeat's times, keyed by (step, root_daqp)."""
+    repeat's results and every repeat's times, keyed by (step, way)."""
     first, times = {}, {}
     for rep in range(repeats):
         memories = {(tag, way): cbnb.Memory() for tag, *_ in steps for way in (0, 1)}
@@ -88,7 +92,7 @@ def replay(steps: list, node_limit: int, repeats: int) -> tuple[dict, dict]:
         for i, (tag, q, warm) in enumerate(steps):
             for way in ((0, 1) if (i + rep) % 2 == 0 else (1, 0)):
                 r = tree_solve(calls[way], q, warm, memories[(tag, way)], node_limit,
-                               bool(way))
+                               reference, way)
                 first.setdefault((i, way), r)
                 times.setdefault((i, way), []).append(r[4])
     return first, times
@@ -107,13 +111,16 @@ def row(label: str, idx: list, times: dict) -> str:
 def main() -> None:
     ap = loop_arguments(__doc__, 5, 30.0)
     ap.add_argument("--repeats", type=int, default=2)
+    ap.add_argument("--reference", choices=("root", "cutoff"), default="root",
+                    help="root: against DAQP's root; cutoff: against node QPs solved to "
+                         "their end")
     args = ap.parse_args()
     logging.disable(logging.WARNING)
     cfg = ControllerConfig(N=args.horizon, backend="cbnb", compiled=True).with_(
         **parse_settings(args.set))
     print(f"load before: {os.getloadavg()}")
     steps = recorded_steps(cfg, args.robot, args.scenario, args.t_max)
-    first, times = replay(steps, cfg.node_budget, args.repeats)
+    first, times = replay(steps, cfg.node_budget, args.repeats, args.reference)
     disagree = sum(
         1 for i in range(len(steps))
         if first[(i, 0)][0] != first[(i, 1)][0] or first[(i, 0)][2] != first[(i, 1)][2]
@@ -122,8 +129,9 @@ def main() -> None:
     print(f"N = {args.horizon}, {args.robot} on {args.scenario}, {args.t_max} s, settings "
           f"{parse_settings(args.set) or 'paper'}: {len(steps)} MIQPs, {args.repeats} "
           f"repeats each way; C call in us, best of the repeats")
-    print(f"  {'':34s} {'solves':>6s}  {'predicted med / p99':>19s} "
-          f"{'DAQP root med / p99':>19s} {'ratio':>6s}")
+    ref = "DAQP root" if args.reference == "root" else "to the end"
+    print(f"  {'':34s} {'solves':>6s}  {'default med / p99':>19s} "
+          f"{ref + ' med / p99':>19s} {'ratio':>6s}")
     for tag in dict.fromkeys(tag for tag, *_ in steps):
         idx = [i for i, s in enumerate(steps) if s[0] == tag]
         pred = [i for i in idx if first[(i, 0)][3]]
