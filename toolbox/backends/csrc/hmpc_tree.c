@@ -723,7 +723,6 @@ static int daqp_node(tree *t, const int *warm, int settings_variant) {
     if (hot && t->hot_ok && t->ready && !t->p->fresh && hot_switch(t) == 0) {
         t->resumed_now = 1;
     } else if (t->p->fresh || settings_variant > 0 || !t->ready) {
-        t->hot_ok = 0;
         if (t->ready) {
             t->work.settings = NULL;
             free_daqp_workspace(&t->work);
@@ -741,7 +740,6 @@ static int daqp_node(tree *t, const int *warm, int settings_variant) {
         t->ready = 1;
     } else {
         node_data(t, warm);
-        t->hot_ok = 0;
         flag = daqp_update_ldp(DAQP_UPDATE_d | DAQP_UPDATE_sense, &t->work, &t->qp);
         if (flag < 0) return flag;
     }
@@ -1053,7 +1051,7 @@ static void lu_solve_transposed(const double *LU, int n, const int *piv, double 
 /* The working set's bounds and rows (predicted_root): the variables its bounds fix
  * (their values in t->xq), the others (F, np) and its rows (Wr, nr: constraint
  * indices), and each row's right side less its fixed variables (bw).  Returns 0 when a
- * bound in the set is infinite. */
+ * bound in the set is infinite or it has more rows than free variables (dependent). */
 typedef struct { int np, nr, *F, *Wr; double *bw; } working_set;
 
 static int split_working_set(tree *t, working_set *s) {
@@ -1069,7 +1067,8 @@ static int split_working_set(tree *t, working_set *s) {
         }
     }
     for (i = nf; i < mt; i++) if (t->sense[i] & 1) s->Wr[s->nr++] = i;
-    for (k = 0; k < s->nr && s->nr <= s->np; k++) {
+    if (s->nr > s->np) return 0;
+    for (k = 0; k < s->nr; k++) {
         int c = s->Wr[k];
         const double *a = t->Ar + (size_t)(c - nf) * nf;
         double b = (t->sense[c] & 2) ? t->bl[c] : t->bu[c];
@@ -1171,7 +1170,7 @@ static int predicted_root(tree *t, const int *warm, double *lower, double *cost)
     s.F = ints;
     s.Wr = ints + nf;
     lw = s.bw + nf + 1;
-    if (!split_working_set(t, &s) || s.nr > s.np) return 0;
+    if (!split_working_set(t, &s)) return 0;
     scratch = take(t, (size_t)s.np * (2 * s.np + s.nr + 2) + (size_t)2 * s.nr * s.nr + 1,
                    sizeof(double));
     if (!scratch) return 0;
@@ -1212,7 +1211,6 @@ static int snapshots_ready(tree *t) {
     t->snap_ld = take(t, depths, sizeof(double *));
     t->snap_len = take(t, depths, sizeof(size_t));
     t->snap_ws = malloc((size_t)depths * (k1 + mt) * sizeof(int));
-    t->ws_is = -1;
     if (!t->snap_ok || !t->snap_k || !t->snap_ld || !t->snap_len || !t->snap_ws) return -3;
     return 0;
 }
