@@ -120,14 +120,14 @@ def test_persistent_workspace_equals_fresh_setups(recorded):
                 assert np.array_equal(a.modes, b.modes)
 
 
-def _tree_counts(q: MIQP, warm_only: bool) -> tuple[int, int]:
-    """(QPs, of which resumed from the parent's DAQP state) of one compiled-tree solve."""
+def _tree_result(q: MIQP, *, warm_only: bool = False, cutoff: bool = True):
+    """The C result of one compiled-tree solve (no memory, no warm start): its counts of
+    QPs, resumed QPs, prunes, stops at the cutoff and DAQP iterations."""
     from toolbox.backends import cbnb
 
     call = cbnb._Call()
     call.load(q, None)
-    res = call.run(None, None, True, False, None, warm_only)
-    return int(res.nodes), int(res.resumed)
+    return call.run(None, None, True, False, None, warm_only, False, cutoff)
 
 
 def test_resumed_nodes_equal_warm_set_ups(recorded):
@@ -146,10 +146,10 @@ def test_resumed_nodes_equal_warm_set_ups(recorded):
         assert same_answer(a, b, 1e-9), (a, b)
         if a.ok:
             assert np.array_equal(a.modes, b.modes)
-        nodes, done = _tree_counts(q, False)
-        below += nodes - 1
-        resumed += done
-        assert _tree_counts(q, True) == (nodes, 0)       # the same tree, nothing resumed
+        r, w = _tree_result(q), _tree_result(q, warm_only=True)
+        below += r.nodes - 1
+        resumed += r.resumed
+        assert (w.nodes, w.resumed) == (r.nodes, 0)      # the same tree, nothing resumed
     assert below >= 100
     assert resumed >= 0.95 * below, (resumed, below)
 
@@ -185,16 +185,6 @@ def test_root_from_the_last_working_set_equals_daqps_root(recorded):
     assert 0.5 * optimal <= predicted < optimal, (predicted, optimal)
 
 
-def _cutoff_counts(q: MIQP, cutoff: bool) -> tuple[int, int, int, int]:
-    """(QPs, pruned on their own bound, of which stopped at the cutoff, DAQP iterations)."""
-    from toolbox.backends import cbnb
-
-    call = cbnb._Call()
-    call.load(q, None)
-    res = call.run(None, None, True, False, None, False, False, cutoff)
-    return int(res.nodes), int(res.pruned_bound), int(res.cut_off), int(res.iterations)
-
-
 def test_node_qps_stopped_at_the_incumbent_give_the_same_tree(recorded):
     """A node QP stopped once DAQP's bound reaches the incumbent's (its dual feasible
     iterate's bound proved by the KKT check) against every QP solved to its end
@@ -212,12 +202,12 @@ def test_node_qps_stopped_at_the_incumbent_give_the_same_tree(recorded):
         assert same_answer(a, b, 1e-9), (a, b)
         if a.ok:
             assert np.array_equal(a.modes, b.modes)
-        nodes, pruned, cut, it = _cutoff_counts(q, True)
-        ref = _cutoff_counts(q, False)
-        assert (nodes, pruned) == ref[:2] and ref[2] == 0
-        stopped += cut
-        iterations += it
-        iterations_ref += ref[3]
+        r, ref = _tree_result(q), _tree_result(q, cutoff=False)
+        assert (r.nodes, r.pruned_bound) == (ref.nodes, ref.pruned_bound)
+        assert ref.cut_off == 0
+        stopped += r.cut_off
+        iterations += r.iterations
+        iterations_ref += ref.iterations
     assert stopped >= 20, stopped
     assert iterations < iterations_ref
 
