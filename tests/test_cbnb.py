@@ -36,6 +36,13 @@ def same_answer(a: Solution, b: Solution, rel: float = 1e-6) -> bool:
     return not a.ok or abs(a.cost - b.cost) <= rel * (1.0 + abs(b.cost))
 
 
+def assert_same_solve(a: Solution, b: Solution, *context) -> None:
+    """The same status and optimum (1e-9) and, with a point, the same modes."""
+    assert same_answer(a, b, 1e-9), (*context, a, b)
+    if a.ok:
+        assert np.array_equal(a.modes, b.modes)
+
+
 # ---------------------------------------------------------------- recorded MIQPs
 @pytest.fixture(scope="module")
 def recorded(yumi, paper):
@@ -115,9 +122,7 @@ def test_persistent_workspace_equals_fresh_setups(recorded):
         for opts in ({"tighten": False}, {}):
             a = solve(q, "cbnb", **opts)
             b = solve(q, "cbnb", fresh=True, **opts)
-            assert same_answer(a, b, 1e-9), (opts, a, b)
-            if a.ok:
-                assert np.array_equal(a.modes, b.modes)
+            assert_same_solve(a, b, opts)
 
 
 def _tree_result(q: MIQP, *, warm_only: bool = False, cutoff: bool = True):
@@ -142,10 +147,7 @@ def test_resumed_nodes_equal_warm_set_ups(recorded):
     main, recovery = recorded
     below, resumed = 0, 0
     for q in main + recovery:
-        a, b = solve(q, "cbnb"), solve(q, "cbnb", warm_only=True)
-        assert same_answer(a, b, 1e-9), (a, b)
-        if a.ok:
-            assert np.array_equal(a.modes, b.modes)
+        assert_same_solve(solve(q, "cbnb"), solve(q, "cbnb", warm_only=True))
         r, w = _tree_result(q), _tree_result(q, warm_only=True)
         below += r.nodes - 1
         resumed += r.resumed
@@ -198,10 +200,7 @@ def test_node_qps_stopped_at_the_incumbent_give_the_same_tree(recorded):
     main, recovery = recorded
     stopped, iterations, iterations_ref = 0, 0, 0
     for q in main + recovery:
-        a, b = solve(q, "cbnb"), solve(q, "cbnb", cutoff=False)
-        assert same_answer(a, b, 1e-9), (a, b)
-        if a.ok:
-            assert np.array_equal(a.modes, b.modes)
+        assert_same_solve(solve(q, "cbnb"), solve(q, "cbnb", cutoff=False))
         r, ref = _tree_result(q), _tree_result(q, cutoff=False)
         assert (r.nodes, r.pruned_bound) == (ref.nodes, ref.pruned_bound)
         assert ref.cut_off == 0
